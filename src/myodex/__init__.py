@@ -1,0 +1,42 @@
+"""myodex: the MyoDM task suite and the MyoDex multi-task prior on the musculoskeletal MyoHand."""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+__version__ = "0.1.0"
+
+
+def make_env(task: str, seed: int | None = None, **config: Any):
+    """One gymnasium environment for ``task`` (e.g. ``"airplane-fly1"``); options as in ``EnvConfig``."""
+    from myodex.env import EnvConfig, MyoDexEnv
+
+    return MyoDexEnv(task, EnvConfig.from_kwargs(**config), seed=seed)
+
+
+def make_vec_env(tasks: str | Sequence[str], num_envs: int, seed: int = 0, **config: Any):
+    """A batched ``MyoDexVecEnv``: ``tasks`` is a task, a set name (``myodex14``) or a list/comma list.
+
+    Environments are spread evenly over the tasks, in contiguous blocks (``vec_env.env_tasks``).
+    """
+    from myodex.env import EnvConfig, MyoDexVecEnv
+    from myodex.env.vec_env import assign_tasks
+    from myodex.tasks import resolve_tasks
+
+    return MyoDexVecEnv(assign_tasks(resolve_tasks(tasks), num_envs), EnvConfig.from_kwargs(**config), seed=seed)
+
+
+def _register_gym_envs() -> None:
+    import gymnasium as gym
+
+    from myodex.tasks import all_tasks
+
+    for name in all_tasks():
+        env_id = f"myodex/{name}-v0"
+        if env_id not in gym.registry:  # episodes end themselves at the end of the reference
+            gym.register(id=env_id, entry_point="myodex.env.gym_env:MyoDexEnv", kwargs={"task": name})
+
+
+_register_gym_envs()
+
+__all__ = ["make_env", "make_vec_env", "__version__"]

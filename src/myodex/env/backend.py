@@ -1,0 +1,127 @@
+"""The physics seam: a batch of MuJoCo simulations stepped in C across cores.
+
+``RolloutBackend`` uses ``mujoco.rollout`` (a C thread pool; the GIL is released while it runs).
+A GPU backend (MuJoCo Warp) only has to offer the same small surface: ``qpos``/``qvel``/``act``/
+``time`` views, ``set_state`` and ``step``. Task logic never touches MuJoCo objects directly.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Sequence
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+_FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
+_CTRL = mujoco.mjtState.mjSTATE_CTRL
+
+
+def default_thread_count() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+@dataclass
+class _Group:
+    """A contiguous run of environments that share one compiled model."""
+
+    start: int
+    stop: int
+    models: list  # the shared model repeated (stop - start) times, as rollout expects
+    datas: list  # one scratch MjData per worker thread
+
+
+class RolloutBackend:
+    """N independent simulations; environment i uses ``models[i]``.
+
+    Environments sharing a model should be contiguous (the vector env arranges this): each run of
+    one model is one rollout call, because MjData scratch buffers are sized for their own model.
+    """
+
+    def __init__(self, models: Sequence[mujoco.MjModel], num_threads: int | None = None):
+        if not models:
+            raise ValueError("need at least one model")
+        self.models = list(models)
+        first = self.models[0]
+        for m in self.models:
+            if (m.nq, m.nv, m.na, m.nu) != (first.nq, first.nv, first.na, first.nu):
+                raise ValueError("all models in a batch must have the same nq, nv, na and nu")
+        self.num_envs = len(self.models)
+        self.nq, self.nv, self.na, self.nu = first.nq, first.nv, first.na, first.nu
+        self.timestep = float(first.opt.timestep)
+        self.num_threads = max(1, num_threads or default_thread_count())
+        self._pool = rollout.Rollout(nthread=self.num_threads if self.num_threads > 1 else 0)
+        self._groups = self._make_groups()
+        nstate = mujoco.mj_stateSize(first, _FULL)
+        self.state = np.zeros((self.num_envs, nstate))
+        # FULLPHYSICS layout: time, qpos, qvel, act, then mocap/user/plugin state
+        self._qpos = slice(1, 1 + self.nq)
+        self._qvel = slice(self._qpos.stop, self._qpos.stop + self.nv)
+        self._act = slice(self._qvel.stop, self._qvel.stop + self.na)
+        self._out: dict[int, list[np.ndarray]] = {}
+
+    def _make_groups(self) -> list[_Group]:
+        groups: list[_Group] = []
+        datas_by_model: dict[int, list] = {}
+        start = 0
+        for i in range(1, self.num_envs + 1):
+            if i == self.num_envs or self.models[i] is not self.models[start]:
+                model = self.models[start]
+                if id(model) not in datas_by_model:
+                    datas_by_model[id(model)] = [mujoco.MjData(model) for _ in range(self.num_threads)]
+                groups.append(_Group(start, i, [model] * (i - start), datas_by_model[id(model)]))
+                start = i
+        return groups
+
+    @property
+    def time(self) -> np.ndarray:
+        return self.state[:, 0]
+
+    @property
+    def qpos(self) -> np.ndarray:
+        return self.state[:, self._qpos]
+
+    @property
+    def qvel(self) -> np.ndarray:
+        return self.state[:, self._qvel]
+
+    @property
+    def act(self) -> np.ndarray:
+        return self.state[:, self._act]
+
+    def set_state(self, env_ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, act: np.ndarray) -> None:
+        """Overwrite the state of some environments (time restarts at 0)."""
+        self.state[env_ids] = 0.0
+        self.state[env_ids, self._qpos] = qpos
+        self.state[env_ids, self._qvel] = qvel
+        self.state[env_ids, self._act] = act
+
+    def step(self, ctrl: np.ndarray, substeps: int) -> np.ndarray:
+        """Hold ``ctrl`` (N, nu) for ``substeps`` MuJoCo steps in every environment.
+
+        Returns a bool (N,) mask of environments whose physics failed: a MuJoCo warning (rollout
+        then freezes that environment, so its clock falls behind), an automatic reset inside
+        MuJoCo (clock jumps back) or a non-finite state. The caller must reset those.
+        """
+        expected_time = self.state[:, 0] + substeps * self.timestep
+        control = np.ascontiguousarray(np.broadcast_to(ctrl[:, None, :], (self.num_envs, substeps, self.nu)))
+        outputs = self._out.setdefault(
+            substeps, [np.empty((g.stop - g.start, substeps, self.state.shape[1])) for g in self._groups]
+        )
+        for group, out in zip(self._groups, outputs):
+            self._pool.rollout(
+                group.models,
+                group.datas,
+                self.state[group.start : group.stop],
+                control[group.start : group.stop],
+                control_spec=_CTRL.value,
+                skip_checks=True,
+                nstep=substeps,
+                state=out,
+            )
+            self.state[group.start : group.stop] = out[:, -1]
+        failed = ~np.isfinite(self.state).all(axis=1)
+        failed |= np.abs(self.state[:, 0] - expected_time) > 0.5 * self.timestep
+        return failed

@@ -1,0 +1,60 @@
+"""Typed configuration of the MyoDM environment; every default is documented in docs/environment.md."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Paper eq. (1): l1*exp(-alpha*|dp| - beta*angle(dq)) + l2*1{lifted} - l3*effort."""
+
+    tracking_scale: float = 1.0  # lambda1
+    position_sharpness: float = 50.0  # alpha, 1/m (myosuite obj_err_scale)
+    orientation_sharpness: float = 5.0 / np.pi  # beta, 1/rad (myosuite: 50 * 0.1 * angle / pi)
+    lift_scale: float = 1.0  # lambda2 (myosuite lift_bonus_mag)
+    lift_height: float = 0.02  # m above the initial object height, for object and target alike
+    effort_scale: float = 0.1  # lambda3; effort = RMS muscle activation in [0, 1]
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    object_fail_distance: float = 0.25  # m, object to target (myosuite, TCDM)
+    hand_fail_distance: float = 0.25  # m, wrist (lunate COM) to object COM (myosuite, TCDM)
+    success_distance: float = 0.01  # m, the paper's epsilon for the success metric S
+    solved_success: float = 0.8  # S at which a task counts as solved
+    target_lookahead: tuple[int, ...] = (0, 1, 5, 10)  # reference steps ahead in the observation
+    time_encoding_dims: int = 8  # sinusoidal positional encoding of the step index
+    muscle_action: Literal["sigmoid", "affine"] = "sigmoid"  # [-1, 1] -> [0, 1] excitation map
+    init_qpos_noise: float = 0.0  # uniform noise (rad or m) on the hand joints at reset, seeded
+    num_threads: int | None = None  # physics threads; default: the cores this process may use
+    substeps: int = 10  # 2 ms MuJoCo steps per 20 ms policy step
+
+    def __post_init__(self):
+        if self.muscle_action not in ("sigmoid", "affine"):
+            raise ValueError(f"muscle_action must be 'sigmoid' or 'affine', got {self.muscle_action!r}")
+        if not self.target_lookahead or min(self.target_lookahead) < 0:
+            raise ValueError("target_lookahead must be a non-empty tuple of non-negative step offsets")
+        if self.time_encoding_dims % 2:
+            raise ValueError("time_encoding_dims must be even (sin/cos pairs)")
+
+    @classmethod
+    def from_kwargs(cls, **kwargs: Any) -> "EnvConfig":
+        """Build from flat keyword arguments; reward fields may be given by name (``effort_scale=0``)."""
+        env_fields = {f.name for f in dataclasses.fields(cls)}
+        reward_fields = {f.name for f in dataclasses.fields(RewardConfig)}
+        unknown = set(kwargs) - env_fields - reward_fields
+        if unknown:
+            raise TypeError(
+                f"unknown environment option(s) {sorted(unknown)}; valid: {sorted(env_fields | reward_fields)}"
+            )
+        reward = kwargs.pop("reward", RewardConfig())
+        reward_kwargs = {k: kwargs.pop(k) for k in list(kwargs) if k in reward_fields}
+        if "target_lookahead" in kwargs:
+            kwargs["target_lookahead"] = tuple(kwargs["target_lookahead"])
+        return cls(reward=dataclasses.replace(reward, **reward_kwargs), **kwargs)

@@ -1,0 +1,245 @@
+"""The batched MyoDM object-tracking simulation: N environments, each bound to its own task.
+
+This is the one place where actions become muscle and shoulder controls, physics advances, and
+observation, reward, termination and the paper's metrics are computed, all vectorised over the
+batch. ``MyoDexVecEnv`` (stable-baselines3) and ``MyoDexEnv`` (gymnasium) are thin adapters.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import mujoco
+import numpy as np
+
+from myodex import assets, rotations
+from myodex.env.backend import RolloutBackend
+from myodex.env.config import EnvConfig
+from myodex.env.kinematics import BodyKinematics
+from myodex.env.observation import HAND_DOF, ObservationLayout, build_observation
+from myodex.env.reward import reward_terms
+from myodex.tasks import CONTROL_DT, Task
+
+NUM_ARM = 6
+NUM_MUSCLES = 39
+ACTION_SIZE = NUM_ARM + NUM_MUSCLES
+WRIST_BODY = "lunate"  # myosuite's wrist reference for the hand-object distance
+
+
+@dataclass
+class StepResult:
+    observation: np.ndarray  # (N, obs) float32
+    reward: np.ndarray  # (N,)
+    terminated: np.ndarray  # (N,) bool: object lost, hand too far, or physics failure
+    truncated: np.ndarray  # (N,) bool: reached the end of the reference
+    physics_failure: np.ndarray  # (N,) bool
+    terms: dict[str, np.ndarray]  # reward terms, (N,) each
+
+
+class TrackingBatch:
+    def __init__(self, env_tasks: Sequence[Task], config: EnvConfig | None = None, seed: int | None = None):
+        self.config = config or EnvConfig()
+        self.env_tasks = list(env_tasks)
+        self.num_envs = len(self.env_tasks)
+        models = [assets.load_model(task.object) for task in self.env_tasks]
+        self.backend = RolloutBackend(models, self.config.num_threads)
+        if abs(self.backend.timestep * self.config.substeps - CONTROL_DT) > 1e-12:
+            raise ValueError(f"substeps * timestep must equal the reference step of {CONTROL_DT} s")
+        self.layout = ObservationLayout(tuple(self.config.target_lookahead), self.config.time_encoding_dims)
+        self._setup_model_constants(models)
+        self._setup_references()
+        self._rngs = [np.random.default_rng(None if seed is None else seed + i) for i in range(self.num_envs)]
+        self.step_count = np.zeros(self.num_envs, dtype=int)
+        self._stats = {k: np.zeros(self.num_envs) for k in ("success_steps", "position_error", "orientation_error", "return", "simulated_steps")}
+        self._term_sums: dict[str, np.ndarray] = {}
+        self.reset(np.arange(self.num_envs))
+
+    # ------------------------------------------------------------------ setup
+    def _setup_model_constants(self, models: list[mujoco.MjModel]) -> None:
+        model = models[0]
+        names = [model.actuator(i).name for i in range(model.nu)]
+        if model.nu != ACTION_SIZE or not all(n.startswith("A_AR") for n in names[:NUM_ARM]):
+            raise ValueError(f"unexpected actuator layout {names[:8]}...")
+        muscle = model.actuator_dyntype[NUM_ARM:] == mujoco.mjtDyn.mjDYN_MUSCLE
+        if not muscle.all():
+            raise ValueError("actuators 6..44 must all be muscles")
+        arm_joints = model.actuator_trnid[:NUM_ARM, 0]
+        self._arm_half_range = (model.jnt_range[arm_joints, 1] - model.jnt_range[arm_joints, 0]) / 2
+        self._arm_ctrl_range = model.actuator_ctrlrange[:NUM_ARM].copy()
+        self._hand_range = model.jnt_range[:HAND_DOF].copy()
+        self._wrist = BodyKinematics(model, WRIST_BODY)
+        # The object body hangs from the world by 3 slides + 3 hinges in every scene; only its
+        # name and inertial offset differ between objects.
+        self._object = BodyKinematics(model, self.env_tasks[0].object)
+        self._object_rest = model.body_pos[model.body(self.env_tasks[0].object).id].copy()
+        self._object_com_offset = np.array([m.body_ipos[m.body(t.object).id] for m, t in zip(models, self.env_tasks)])
+        self._object_qpos = slice(HAND_DOF, HAND_DOF + 6)
+        for m, t in zip(models, self.env_tasks):
+            body = m.body(t.object).id
+            if m.body_jntnum[body] != 6 or m.body_jntadr[body] != HAND_DOF or not np.allclose(m.body_pos[body], self._object_rest):
+                raise ValueError(f"object '{t.object}' is not mounted like the other objects")
+
+    def _setup_references(self) -> None:
+        unique = list(dict.fromkeys(task.name for task in self.env_tasks))
+        by_name = {task.name: task for task in self.env_tasks}
+        self.unique_tasks = [by_name[name] for name in unique]
+        self.task_index = np.array([unique.index(task.name) for task in self.env_tasks])
+        horizons = np.array([task.horizon for task in self.unique_tasks])
+        steps = np.arange(horizons.max() + max(self.config.target_lookahead) + 1)
+        pos, quat, init_qpos, lift = [], [], [], []
+        for task in self.unique_tasks:
+            ref = task.reference
+            p, q = ref.object_pose_at(steps * CONTROL_DT)  # holds the last frame past the end
+            pos.append(p)
+            quat.append(q)
+            qpos = np.zeros(self.backend.nq)
+            qpos[:HAND_DOF] = ref.init_hand_qpos
+            qpos[self._object_qpos] = np.concatenate([ref.init_object_pos, rotations.to_intrinsic_xyz(ref.init_object_quat)])
+            init_qpos.append(qpos)
+            lift.append(ref.init_object_pos[2] + self.config.reward.lift_height)
+        self._target_pos, self._target_quat = np.array(pos), np.array(quat)
+        self.horizon = horizons[self.task_index]
+        self._init_qpos = np.array(init_qpos)[self.task_index]
+        self._lift_threshold = np.array(lift)[self.task_index]
+        self._lookahead = np.array(self.config.target_lookahead)
+
+    # ------------------------------------------------------------------ state
+    def reset(self, env_ids: np.ndarray) -> None:
+        """Put environments back at their task's pre-grasp (time 0) and clear their episode statistics."""
+        env_ids = np.asarray(env_ids, dtype=int)
+        qpos = self._init_qpos[env_ids].copy()
+        if self.config.init_qpos_noise > 0:
+            noise = np.array([self._rngs[i].uniform(-1, 1, HAND_DOF) for i in env_ids]).reshape(len(env_ids), HAND_DOF)
+            qpos[:, :HAND_DOF] = np.clip(qpos[:, :HAND_DOF] + self.config.init_qpos_noise * noise, *self._hand_range.T)
+        zeros_v = np.zeros((len(env_ids), self.backend.nv))
+        self.backend.set_state(env_ids, qpos, zeros_v, np.zeros((len(env_ids), self.backend.na)))
+        self.step_count[env_ids] = 0
+        for values in list(self._stats.values()) + list(self._term_sums.values()):
+            values[env_ids] = 0.0
+
+    def reseed(self, seed: int | None) -> None:
+        self._rngs = [np.random.default_rng(None if seed is None else seed + i) for i in range(self.num_envs)]
+
+    def controls(self, actions: np.ndarray) -> np.ndarray:
+        """Map actions in [-1, 1] to MuJoCo controls: shoulder position targets and muscle excitations."""
+        actions = np.asarray(actions, dtype=float)
+        if actions.shape != (self.num_envs, ACTION_SIZE):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {ACTION_SIZE}), got {actions.shape}")
+        if not np.isfinite(actions).all():
+            bad = np.unique(np.argwhere(~np.isfinite(actions))[:, 0])
+            raise ValueError(f"non-finite action for environment(s) {bad.tolist()}")
+        actions = np.clip(actions, -1.0, 1.0)
+        ctrl = np.empty_like(actions)
+        arm_target = self._init_qpos[:, :NUM_ARM] + actions[:, :NUM_ARM] * self._arm_half_range
+        ctrl[:, :NUM_ARM] = np.clip(arm_target, self._arm_ctrl_range[:, 0], self._arm_ctrl_range[:, 1])
+        muscle = actions[:, NUM_ARM:]
+        if self.config.muscle_action == "sigmoid":  # myosuite's map: 1 / (1 + exp(-5 (a - 0.5)))
+            ctrl[:, NUM_ARM:] = 1.0 / (1.0 + np.exp(-5.0 * (muscle - 0.5)))
+        else:
+            ctrl[:, NUM_ARM:] = (muscle + 1.0) / 2.0
+        return ctrl
+
+    # ------------------------------------------------------------------ geometry
+    def geometry(self):
+        """Object pose (reference frame), hand-to-object vector and the looked-ahead targets."""
+        qpos = self.backend.qpos
+        pos, rot = self._object.pose(qpos)
+        object_com = pos + np.einsum("nij,nj->ni", rot, self._object_com_offset)
+        hand_to_object = object_com - self._wrist.com(qpos)
+        steps = self.step_count[:, None] + self._lookahead[None, :]
+        target_pos = self._target_pos[self.task_index[:, None], steps]
+        target_quat = self._target_quat[self.task_index[:, None], steps]
+        return pos - self._object_rest, rotations.from_matrix(rot), hand_to_object, target_pos, target_quat
+
+    def observe(self) -> np.ndarray:
+        object_pos, object_quat, hand_to_object, target_pos, target_quat = self.geometry()
+        return build_observation(
+            self.layout, self.backend.qpos, self.backend.qvel, object_pos, object_quat, hand_to_object,
+            target_pos, target_quat, self.step_count,
+        )
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, actions: np.ndarray) -> StepResult:
+        ctrl = self.controls(actions)
+        before = self.backend.state.copy()
+        failed = self.backend.step(ctrl, self.config.substeps)
+        if failed.any():
+            self.backend.state[failed] = before[failed]  # keep a finite state to observe; caller resets
+        return self._advance(failed)
+
+    def step_kinematic(self) -> StepResult:
+        """Move the object exactly along its reference, hand held at the pre-grasp, and score it.
+
+        Exercises the same observation, reward, termination and metric code as ``step``, except the
+        hand-object distance rule: nothing moves the hand here, so the object leaving it is expected.
+        (The shipped demonstrated hand trajectories do not start at the pre-grasp and cannot be used.)
+        """
+        next_step = np.minimum(self.step_count + 1, self._target_pos.shape[1] - 1)
+        pos = self._target_pos[self.task_index, next_step]
+        quat = self._target_quat[self.task_index, next_step]
+        state = self.backend.state
+        state[:, 0] += self.config.substeps * self.backend.timestep
+        self.backend.qpos[:, self._object_qpos] = np.concatenate([pos, rotations.to_intrinsic_xyz(quat)], axis=1)
+        self.backend.qvel[:] = 0.0
+        return self._advance(np.zeros(self.num_envs, dtype=bool), hand_rule=False)
+
+    def _advance(self, failed: np.ndarray, hand_rule: bool = True) -> StepResult:
+        self.step_count += 1
+        object_pos, object_quat, hand_to_object, target_pos, target_quat = self.geometry()
+        tgt_pos = self._target_pos[self.task_index, self.step_count]
+        tgt_quat = self._target_quat[self.task_index, self.step_count]
+        position_error = np.linalg.norm(object_pos - tgt_pos, axis=1)
+        orientation_error = rotations.angle_between(object_quat, tgt_quat)
+        terms = reward_terms(
+            self.config.reward, position_error, orientation_error, object_pos[:, 2], tgt_pos[:, 2],
+            self._lift_threshold, self.backend.act[:, -NUM_MUSCLES:],
+        )
+        reward = sum(terms.values())
+        reward[failed] = 0.0
+        for name in terms:
+            terms[name][failed] = 0.0
+        lost = position_error > self.config.object_fail_distance
+        if hand_rule:
+            lost |= np.linalg.norm(hand_to_object, axis=1) > self.config.hand_fail_distance
+        terminated = lost | failed
+        truncated = (self.step_count >= self.horizon) & ~terminated
+
+        valid = ~failed
+        stats = self._stats
+        stats["success_steps"] += valid & (position_error < self.config.success_distance)
+        stats["position_error"] += np.where(valid, position_error, 0.0)
+        stats["orientation_error"] += np.where(valid, orientation_error, 0.0)
+        stats["simulated_steps"] += valid
+        stats["return"] += reward
+        for name, value in terms.items():
+            self._term_sums.setdefault(name, np.zeros(self.num_envs))
+            self._term_sums[name] += value
+
+        observation = build_observation(
+            self.layout, self.backend.qpos, self.backend.qvel, object_pos, object_quat, hand_to_object,
+            target_pos, target_quat, self.step_count,
+        )
+        return StepResult(observation, reward, terminated, truncated, failed, terms)
+
+    def episode_metrics(self, env_id: int) -> dict[str, float | bool | str | int]:
+        """The paper's metrics for the episode environment ``env_id`` just finished.
+
+        S counts the steps within ``success_distance`` over the task's full horizon, so steps lost to
+        an early termination count as failures; E and O average over the steps actually simulated.
+        """
+        stats = self._stats
+        simulated = max(stats["simulated_steps"][env_id], 1.0)
+        success = float(stats["success_steps"][env_id] / self.horizon[env_id])
+        metrics: dict[str, float | bool | str | int] = {
+            "task": self.env_tasks[env_id].name,
+            "success": success,
+            "object_error": float(stats["position_error"][env_id] / simulated),
+            "orientation_error": float(stats["orientation_error"][env_id] / simulated),
+            "solved": bool(success >= self.config.solved_success),
+            "return": float(stats["return"][env_id]),
+            "episode_length": int(self.step_count[env_id]),
+        }
+        for name, values in self._term_sums.items():
+            metrics[f"reward/{name}"] = float(values[env_id])
+        return metrics
