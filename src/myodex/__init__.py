@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import os
 from typing import Any, Sequence
+
+# MuJoCo picks its OpenGL backend when first imported: without a display, render offscreen on the
+# CPU (Debian's libosmesa6). On a GPU machine set MUJOCO_GL=egl yourself.
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "osmesa"
 
 __version__ = "0.1.0"
 

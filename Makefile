@@ -1,0 +1,34 @@
+# Two entry points on a fresh machine: `make demo` (main job, small budget) and `make test`.
+# Both create .venv and install everything on first use.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+export MUJOCO_GL ?= osmesa
+
+.PHONY: demo test bench system-deps clean
+
+# Debian's software OpenGL for offscreen rendering (headless CPU machines).
+system-deps:
+	@ldconfig -p | grep -q libOSMesa || { \
+	  if [ "$$(id -u)" = 0 ]; then apt-get update -qq && apt-get install -y -qq libosmesa6; \
+	  else echo "install libosmesa6 (sudo apt-get install libosmesa6) for offscreen video" >&2; fi; }
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e ".[dev]"
+	touch $(STAMP)
+
+demo: $(STAMP) system-deps
+	$(VENV)/bin/myodex bench env --tasks myodex14 --num-envs 28 --seconds 10
+	$(VENV)/bin/myodex play airplane-fly1 --kinematic --video out/airplane-fly1_reference.mp4
+
+test: $(STAMP) system-deps
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(PY) benchmarks/env_throughput.py
+
+clean:
+	rm -rf $(VENV) out

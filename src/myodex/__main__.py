@@ -1,0 +1,5 @@
+import sys
+
+from myodex.cli import main
+
+sys.exit(main())

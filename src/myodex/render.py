@@ -1,0 +1,69 @@
+"""Offscreen video of an episode with the target drawn as a translucent ghost of the object.
+
+Uses MuJoCo's renderer; on a machine without a display set ``MUJOCO_GL=osmesa`` (CPU) or
+``MUJOCO_GL=egl`` (GPU) before mujoco is imported (the CLI defaults to osmesa).
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from myodex import assets, rotations
+from myodex.tasks import CONTROL_DT, Task
+
+GHOST_RGBA = np.array([0.2, 0.9, 0.3, 0.35], dtype=np.float32)
+
+
+class EpisodeRenderer:
+    def __init__(self, task: Task, width: int = 480, height: int = 360):
+        self.task = task
+        self.model = copy.copy(assets.load_model(task.object))  # private copy: visual tweaks only
+        self.model.geom_rgba[self.model.geom("body").id, 3] = 0.0  # hide the torso mesh, as myosuite does
+        self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, width)
+        self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, height)
+        self.data = mujoco.MjData(self.model)
+        self.renderer = mujoco.Renderer(self.model, height=height, width=width)
+        body = self.model.body(task.object).id
+        self._rest = self.model.body_pos[body].copy()
+        self._visual = self.model.geom(f"{task.object}_visual").id
+        self.options = mujoco.MjvOption()
+        self.options.sitegroup[:] = 0  # the scene's own target site is replaced by the ghost
+        for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
+            self.renderer.scene.flags[flag] = 0  # software GL: several times faster without them
+        # Frame the whole reference: look at its centre from far enough to see its extent.
+        path = task.reference.object_pos + self._rest
+        self.camera = mujoco.MjvCamera()
+        self.camera.lookat[:] = (path.min(axis=0) + path.max(axis=0)) / 2
+        self.camera.distance = 0.6 + 1.5 * float(np.ptp(path, axis=0).max())
+        self.camera.azimuth, self.camera.elevation = 120.0, -25.0
+
+    def frame(self, qpos: np.ndarray, target_pos: np.ndarray, target_quat: np.ndarray) -> np.ndarray:
+        self.data.qpos[:] = qpos
+        mujoco.mj_forward(self.model, self.data)
+        self.renderer.update_scene(self.data, self.camera, self.options)
+        scene = self.renderer.scene
+        if scene.ngeom < scene.maxgeom:
+            body_rot = rotations.to_matrix(target_quat)
+            geom_rot = body_rot @ rotations.to_matrix(self.model.geom_quat[self._visual])
+            pos = target_pos + self._rest + body_rot @ self.model.geom_pos[self._visual]
+            ghost = scene.geoms[scene.ngeom]
+            mujoco.mjv_initGeom(ghost, mujoco.mjtGeom.mjGEOM_MESH, np.zeros(3), pos, geom_rot.flatten(), GHOST_RGBA)
+            ghost.dataid = self.model.geom_dataid[self._visual]
+            scene.ngeom += 1
+        return self.renderer.render().copy()
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+def write_video(frames: list[np.ndarray], path: str | Path, fps: int = round(1 / CONTROL_DT)) -> Path:
+    import imageio.v2 as imageio
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    imageio.mimwrite(path, frames, fps=fps, macro_block_size=1)
+    return path
