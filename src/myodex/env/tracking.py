@@ -54,6 +54,7 @@ class TrackingBatch:
         self._stats = {k: np.zeros(self.num_envs) for k in ("success_steps", "position_error", "orientation_error", "return", "simulated_steps")}
         self._term_sums: dict[str, np.ndarray] = {}
         self.reset(np.arange(self.num_envs))
+        self.observe()
 
     # ------------------------------------------------------------------ setup
     def _setup_model_constants(self, models: list[mujoco.MjModel]) -> None:
@@ -153,19 +154,12 @@ class TrackingBatch:
         return pos - self._object_rest, rotations.from_matrix(rot), hand_to_object, target_pos, target_quat
 
     def observe(self) -> np.ndarray:
-        object_pos, object_quat, hand_to_object, target_pos, target_quat = self.geometry()
-        return build_observation(
-            self.layout, self.backend.qpos, self.backend.qvel, object_pos, object_quat, hand_to_object,
-            target_pos, target_quat, self.step_count,
-        )
+        self._last_observation = build_observation(self.layout, self.backend.qpos, self.backend.qvel, *self.geometry(), self.step_count)
+        return self._last_observation
 
     # ------------------------------------------------------------------ stepping
     def step(self, actions: np.ndarray) -> StepResult:
-        ctrl = self.controls(actions)
-        before = self.backend.state.copy()
-        failed = self.backend.step(ctrl, self.config.substeps)
-        if failed.any():
-            self.backend.state[failed] = before[failed]  # keep a finite state to observe; caller resets
+        failed = self.backend.step(self.controls(actions), self.config.substeps)
         return self._advance(failed)
 
     def step_kinematic(self) -> StepResult:
@@ -220,6 +214,9 @@ class TrackingBatch:
             self.layout, self.backend.qpos, self.backend.qvel, object_pos, object_quat, hand_to_object,
             target_pos, target_quat, self.step_count,
         )
+        # A failed simulation's state is garbage: its episode ends on the last finite observation.
+        observation[failed] = self._last_observation[failed]
+        self._last_observation = observation
         return StepResult(observation, reward, terminated, truncated, failed, terms)
 
     def episode_metrics(self, env_id: int) -> dict[str, float | bool | str | int]:

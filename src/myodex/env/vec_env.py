@@ -92,7 +92,8 @@ class MyoDexVecEnv(VecEnv):
 
     # The batch is not a list of gym envs: attribute access goes to the shared batch.
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        return [getattr(self.batch, attr_name)] * len(self._get_indices(indices))
+        owner = self.batch if hasattr(self.batch, attr_name) else self
+        return [getattr(owner, attr_name)] * len(self._get_indices(indices))
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
         setattr(self.batch, attr_name, value)

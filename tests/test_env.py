@@ -1,0 +1,189 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import myodex
+from myodex.env import ACTION_SIZE, EnvConfig, RewardConfig, TrackingBatch
+from myodex.env.observation import time_encoding
+from myodex.env.reward import reward_terms
+from myodex.tasks import get_task
+
+
+def _random_actions(seed, steps, n):
+    return np.random.default_rng(seed).uniform(-1, 1, (steps, n, ACTION_SIZE))
+
+
+def test_observation_layout_names_every_slice():
+    env = myodex.make_env("mouse-lift")
+    obs, _ = env.reset(seed=0)
+    batch = env.batch
+    slices = batch.layout.slices
+    assert obs.shape == (batch.layout.size,) == env.observation_space.shape
+    assert list(slices)[:6] == ["hand_qpos", "hand_qvel", "object_pos", "object_quat", "object_vel", "hand_to_object"]
+    np.testing.assert_allclose(obs[slices["hand_qpos"]], get_task("mouse-lift").reference.init_hand_qpos, atol=1e-6)
+    np.testing.assert_allclose(obs[slices["object_pos"]], get_task("mouse-lift").reference.init_object_pos, atol=1e-6)
+    ref = get_task("mouse-lift").reference
+    for k in batch.config.target_lookahead:
+        target, _ = ref.object_pose_at(k * 0.02)
+        np.testing.assert_allclose(obs[slices[f"target_pos_error_{k}"]], target - ref.init_object_pos, atol=1e-6)
+    np.testing.assert_allclose(obs[slices["time_encoding"]], time_encoding(np.array([0]), 8)[0], atol=1e-6)
+    assert slices["time_encoding"].stop == obs.size
+
+
+def test_time_encoding_distinguishes_steps():
+    enc = time_encoding(np.arange(100), 8)
+    assert enc.shape == (100, 8)
+    assert len({tuple(np.round(row, 6)) for row in enc}) == 100
+
+
+def test_bad_actions_raise_value_error():
+    env = myodex.make_env("mouse-lift")
+    env.reset()
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(44))
+    action = np.zeros(ACTION_SIZE)
+    action[3] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        env.step(action)
+    vec = myodex.make_vec_env("mouse-lift", 2)
+    vec.reset()
+    with pytest.raises(ValueError, match="non-finite"):
+        vec.step(np.full((2, ACTION_SIZE), np.inf))
+
+
+def test_unknown_option_is_a_clear_error():
+    with pytest.raises(TypeError, match="unknown environment option"):
+        myodex.make_env("mouse-lift", effort_scael=0.1)
+    with pytest.raises(ValueError, match="muscle_action"):
+        myodex.make_env("mouse-lift", muscle_action="tanh")
+
+
+def test_action_mapping():
+    batch = TrackingBatch([get_task("mouse-lift")])
+    ctrl = batch.controls(np.zeros((1, ACTION_SIZE)))
+    np.testing.assert_allclose(ctrl[0, :6], get_task("mouse-lift").reference.init_hand_qpos[:6])  # holds pre-grasp arm
+    np.testing.assert_allclose(ctrl[0, 6:], 1 / (1 + np.exp(2.5)))  # myosuite's sigmoid at 0
+    affine = TrackingBatch([get_task("mouse-lift")], EnvConfig(muscle_action="affine"))
+    np.testing.assert_allclose(affine.controls(np.ones((1, ACTION_SIZE)))[0, 6:], 1.0)
+    np.testing.assert_allclose(affine.controls(-np.ones((1, ACTION_SIZE)))[0, 6:], 0.0)
+
+
+def test_same_seed_same_trajectory():
+    runs = []
+    for _ in range(2):
+        env = myodex.make_env("mouse-lift", init_qpos_noise=0.02)
+        obs, _ = env.reset(seed=7)
+        trace = [obs]
+        for a in _random_actions(0, 15, 1)[:, 0]:
+            trace.append(env.step(a)[0])
+        runs.append(np.array(trace))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    other = myodex.make_env("mouse-lift", init_qpos_noise=0.02)
+    assert not np.array_equal(other.reset(seed=8)[0], runs[0][0])
+
+
+def test_batched_env_equals_single_envs_step_for_step():
+    tasks = ["mouse-lift", "airplane-fly1"]
+    vec = myodex.make_vec_env(tasks, 4, seed=3)
+    assert [t.name for t in vec.env_tasks] == ["mouse-lift", "mouse-lift", "airplane-fly1", "airplane-fly1"]
+    actions = 0.2 * _random_actions(1, 10, 4)
+    vec_obs = [vec.reset()]
+    vec_rew = []
+    for a in actions:
+        obs, rew, done, _ = vec.step(a)
+        assert not done.any()
+        vec_obs.append(obs)
+        vec_rew.append(rew)
+    for i, task in enumerate(vec.env_tasks):
+        env = gym.make(f"myodex/{task.name}-v0").unwrapped
+        obs, _ = env.reset(seed=3 + i)
+        np.testing.assert_array_equal(obs, vec_obs[0][i])
+        for step, a in enumerate(actions):
+            obs, rew, *_ = env.step(a[i])
+            np.testing.assert_array_equal(obs, vec_obs[step + 1][i])
+            assert rew == pytest.approx(vec_rew[step][i], abs=1e-6)
+
+
+def test_reward_terms_on_constructed_cases():
+    config = RewardConfig(tracking_scale=2.0, position_sharpness=50.0, orientation_sharpness=1.0, lift_scale=3.0,
+                          effort_scale=0.5)
+    terms = reward_terms(
+        config,
+        position_error=np.array([0.0, 0.01, 0.0]),
+        orientation_error=np.array([0.0, 0.0, 0.5]),
+        object_height=np.array([0.05, 0.05, 0.0]),
+        target_height=np.array([0.05, 0.0, 0.05]),
+        lift_threshold=np.array([0.02, 0.02, 0.02]),
+        muscle_activation=np.array([np.zeros(39), np.ones(39), np.full(39, 0.5)]),
+    )
+    np.testing.assert_allclose(terms["tracking"], [2.0, 2.0 * np.exp(-0.5), 2.0 * np.exp(-0.5)])
+    np.testing.assert_allclose(terms["lift"], [3.0, 0.0, 0.0])  # lifted only when object and target are up
+    np.testing.assert_allclose(terms["effort"], [0.0, -0.5, -0.25])
+
+
+def test_kinematic_playback_is_perfect_and_runs_full_reference():
+    env = myodex.make_env("airplane-fly1")
+    env.reset()
+    steps = 0
+    while True:
+        _, _, terminated, truncated, info = env.step_kinematic()
+        steps += 1
+        if terminated or truncated:
+            break
+    metrics = info["episode_metrics"]
+    assert truncated and not terminated and steps == env.horizon == 99
+    assert metrics["success"] == 1.0 and metrics["solved"]
+    assert metrics["object_error"] < 1e-9 and metrics["orientation_error"] < 1e-6
+
+
+def test_early_termination_counts_remaining_steps_as_failures():
+    env = myodex.make_env("mouse-lift")
+    env.reset()
+    for _ in range(3):
+        env.step_kinematic()  # three perfect steps
+    env.batch.backend.qpos[0, 29:32] += np.array([0.0, 0.0, 0.5])  # object 50 cm off its target
+    _, reward, terminated, truncated, info = env.step_kinematic()
+    # the kinematic step re-places the object, so push it again and take a physics step instead
+    assert not terminated
+    env.batch.backend.qpos[0, 29:32] += np.array([0.0, 0.0, 0.5])
+    _, reward, terminated, truncated, info = env.step(np.zeros(ACTION_SIZE))
+    metrics = info["episode_metrics"]
+    assert terminated and not truncated
+    assert metrics["success"] == pytest.approx(4 / env.horizon)
+    assert metrics["object_error"] > 0.05 and not metrics["solved"]
+
+
+def test_hand_far_from_object_terminates():
+    env = myodex.make_env("mouse-lift")
+    env.reset()
+    env.batch.backend.qpos[0, 1] = -0.3  # shoulder pulled back: wrist leaves the object
+    env.batch.backend.qpos[0, 29:32] = get_task("mouse-lift").reference.object_pos[1]
+    _, _, terminated, _, info = env.step(np.zeros(ACTION_SIZE))
+    assert terminated and not info["physics_failure"]
+
+
+def test_physics_blowup_is_contained_and_env_resets():
+    vec = myodex.make_vec_env("mouse-lift", 3)
+    vec.reset()
+    vec.step(np.zeros((3, ACTION_SIZE)))
+    vec.batch.backend.qvel[1, :] = 1e12  # explodes inside MuJoCo (warning, state frozen)
+    vec.batch.backend.qpos[2, 5] = np.nan
+    obs, reward, done, infos = vec.step(np.zeros((3, ACTION_SIZE)))
+    assert done.tolist() == [False, True, True]
+    for i in (1, 2):
+        assert infos[i]["physics_failure"] and np.isfinite(infos[i]["terminal_observation"]).all()
+        assert reward[i] == 0.0 and infos[i]["episode_metrics"]["success"] <= 2 / get_task("mouse-lift").horizon
+    assert np.isfinite(obs).all() and vec.batch.step_count.tolist() == [2, 0, 0]
+    obs, *_ = vec.step(np.zeros((3, ACTION_SIZE)))
+    assert np.isfinite(obs).all()
+
+
+def test_vec_env_autoreset_reports_metrics_at_horizon():
+    vec = myodex.make_vec_env("cylindersmall-lift", 2, effort_scale=0.0)
+    vec.reset()
+    horizon = get_task("cylindersmall-lift").horizon
+    for step in range(horizon):
+        result = vec.batch.step_kinematic()
+    metrics = vec.batch.episode_metrics(0)
+    assert result.truncated.all() and metrics["episode_length"] == horizon and metrics["success"] == 1.0
+    assert metrics["reward/effort"] == 0.0 and metrics["reward/tracking"] == pytest.approx(horizon)
