@@ -39,7 +39,7 @@ def test_play_writes_watchable_video(capsys, tmp_path):
     path = tmp_path / "lift.mp4"
     code, out, _ = _run(capsys, "play", "cylindersmall-lift", "--kinematic", "--video", str(path), "--json")
     assert code == 0 and json.loads(out)["video"] == str(path)
-    frames = list(imageio.get_reader(str(path), format="ffmpeg"))
+    frames = [frame for frame in imageio.get_reader(str(path), format="ffmpeg")]  # len() is inf
     assert len(frames) == 42 and frames[0].shape == (360, 480, 3)
     assert frames[0].std() > 10  # a rendered scene, not a blank image
 
