@@ -1,7 +1,11 @@
 """Throughput of the batched environment against the raw physics ceiling, measured in one run.
 
-The two are measured in alternating time slices on the same tasks and the same number of
-environments, so machine noise hits both alike and their ratio is meaningful.
+The ceiling replays, with ``mujoco.rollout`` alone, exactly the physics the environment just did:
+each slice of environment steps (random actions, episodes ending and resetting as they do) records
+its states and controls, and the next ceiling slice steps the same states with the same controls.
+Contact-rich states near the pre-grasp cost more than a hand flailing in free air, so replaying the
+same states is what makes the ratio mean "overhead of everything that is not physics". Slices
+alternate, so machine noise hits both alike.
 """
 
 from __future__ import annotations
@@ -36,26 +40,26 @@ def measure_env_throughput(tasks, num_envs: int = 32, seconds: float = 10.0, see
     vec_env = make_vec_env(tasks, num_envs, seed=seed)
     batch = vec_env.batch
     ceiling = RolloutBackend(batch.backend.models, batch.backend.num_threads)
-    ceiling.state[:] = batch.backend.state
     substeps = batch.config.substeps
     rng = np.random.default_rng(seed)
     actions = rng.uniform(-1, 1, (64, num_envs, ACTION_SIZE)).astype(np.float32)
     controls = np.stack([batch.controls(a) for a in actions])
-    initial = ceiling.state.copy()
     vec_env.reset()
     counts, elapsed = np.zeros(2), np.zeros(2)
     for _ in range(slices):
-        for which in (0, 1):
-            start, k = time.perf_counter(), 0
-            while time.perf_counter() - start < seconds / (2 * slices):
-                if which == 0:
-                    vec_env.step(actions[k % len(actions)])
-                else:
-                    failed = ceiling.step(controls[k % len(controls)], substeps)
-                    ceiling.state[failed] = initial[failed]
-                k += 1
-            elapsed[which] += time.perf_counter() - start
-            counts[which] += k * num_envs
+        visited = []
+        start = time.perf_counter()
+        while time.perf_counter() - start < seconds / (2 * slices):
+            k = len(visited)
+            visited.append(batch.backend.state.copy())
+            vec_env.step(actions[k % len(actions)])
+        elapsed[0] += time.perf_counter() - start
+        start = time.perf_counter()
+        for k, state in enumerate(visited):
+            ceiling.state[:] = state
+            ceiling.step(controls[k % len(controls)], substeps)
+        elapsed[1] += time.perf_counter() - start
+        counts += len(visited) * num_envs
     env_rate, ceiling_rate = counts / elapsed
     return EnvBenchmark(
         tasks=[t.name for t in batch.unique_tasks], num_envs=num_envs, num_threads=batch.backend.num_threads,
