@@ -187,3 +187,18 @@ def test_vec_env_autoreset_reports_metrics_at_horizon():
     metrics = vec.batch.episode_metrics(0)
     assert result.truncated.all() and metrics["episode_length"] == horizon and metrics["success"] == 1.0
     assert metrics["reward/effort"] == 0.0 and metrics["reward/tracking"] == pytest.approx(horizon)
+
+
+def test_approach_reset_ends_at_pregrasp_with_settled_object():
+    ref = get_task("mouse-lift").reference
+    plain = TrackingBatch([get_task("mouse-lift")] * 2)
+    approach = TrackingBatch([get_task("mouse-lift")] * 2, EnvConfig(reset="approach", approach_steps=10))
+    qpos = approach.backend.qpos
+    np.testing.assert_allclose(qpos[:, :29], np.tile(ref.init_hand_qpos, (2, 1)))  # hand exactly at pre-grasp
+    assert (approach.backend.time == 0).all() and (approach.backend.qvel[:, :29] == 0).all()
+    moved = np.linalg.norm(qpos[:, 29:32] - ref.init_object_pos, axis=1)
+    assert (moved > 1e-5).all() and (moved < 0.01).all()  # the object settled physically, it did not fly off
+    assert not np.array_equal(qpos, plain.backend.qpos)
+    np.testing.assert_array_equal(qpos[0], qpos[1])  # deterministic
+    approach.reset(np.array([1]))
+    np.testing.assert_array_equal(approach.backend.qpos[1], qpos[0])

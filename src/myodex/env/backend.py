@@ -98,30 +98,35 @@ class RolloutBackend:
         self.state[env_ids, self._qvel] = qvel
         self.state[env_ids, self._act] = act
 
-    def step(self, ctrl: np.ndarray, substeps: int) -> np.ndarray:
-        """Hold ``ctrl`` (N, nu) for ``substeps`` MuJoCo steps in every environment.
+    def step(self, ctrl: np.ndarray, substeps: int, env_ids: np.ndarray | None = None) -> np.ndarray:
+        """Hold ``ctrl`` for ``substeps`` MuJoCo steps in every environment (or only in ``env_ids``).
 
-        Returns a bool (N,) mask of environments whose physics failed: a MuJoCo warning (rollout
-        then freezes that environment, so its clock falls behind), an automatic reset inside
-        MuJoCo (clock jumps back) or a non-finite state. The caller must reset those.
+        ``ctrl`` is (N, nu), or (len(env_ids), nu) with ``env_ids`` (sorted). Returns a bool mask, over
+        the stepped environments, of those whose physics failed: a MuJoCo warning (rollout then
+        freezes that environment, so its clock falls behind), an automatic reset inside MuJoCo (clock
+        jumps back) or a non-finite state. The caller must reset those.
         """
-        expected_time = self.state[:, 0] + substeps * self.timestep
-        control = np.ascontiguousarray(np.broadcast_to(ctrl[:, None, :], (self.num_envs, substeps, self.nu)))
-        outputs = self._out.setdefault(
-            substeps, [np.empty((g.stop - g.start, substeps, self.state.shape[1])) for g in self._groups]
-        )
-        for group, out in zip(self._groups, outputs):
-            self._pool.rollout(
-                group.models,
-                group.datas,
-                self.state[group.start : group.stop],
-                control[group.start : group.stop],
-                control_spec=_CTRL.value,
-                skip_checks=True,
-                nstep=substeps,
-                state=out,
+        ids = np.arange(self.num_envs) if env_ids is None else np.asarray(env_ids, dtype=int)
+        expected_time = self.state[ids, 0] + substeps * self.timestep
+        control = np.ascontiguousarray(np.broadcast_to(ctrl[:, None, :], (len(ids), substeps, self.nu)))
+        if env_ids is None:
+            outputs = self._out.setdefault(
+                substeps, [np.empty((g.stop - g.start, substeps, self.state.shape[1])) for g in self._groups]
             )
-            self.state[group.start : group.stop] = out[:, -1]
-        failed = ~np.isfinite(self.state).all(axis=1)
-        failed |= np.abs(self.state[:, 0] - expected_time) > 0.5 * self.timestep
-        return failed
+            for group, out in zip(self._groups, outputs):
+                self._rollout(group, group.stop - group.start, self.state[group.start : group.stop],
+                              control[group.start : group.stop], out)
+                self.state[group.start : group.stop] = out[:, -1]
+        else:
+            for group in self._groups:
+                inside = (ids >= group.start) & (ids < group.stop)
+                if inside.any():
+                    out = np.empty((int(inside.sum()), substeps, self.state.shape[1]))
+                    self._rollout(group, len(out), self.state[ids[inside]], control[inside], out)
+                    self.state[ids[inside]] = out[:, -1]
+        stepped = self.state[ids]
+        return ~np.isfinite(stepped).all(axis=1) | (np.abs(stepped[:, 0] - expected_time) > 0.5 * self.timestep)
+
+    def _rollout(self, group: _Group, count: int, state0: np.ndarray, control: np.ndarray, out: np.ndarray) -> None:
+        self._pool.rollout(group.models[:count], group.datas, state0, control, control_spec=_CTRL.value,
+                           skip_checks=True, nstep=control.shape[1], state=out)

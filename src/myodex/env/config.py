@@ -31,6 +31,9 @@ class EnvConfig:
     target_lookahead: tuple[int, ...] = (0, 1, 5, 10)  # reference steps ahead in the observation
     time_encoding_dims: int = 8  # sinusoidal positional encoding of the step index
     muscle_action: Literal["sigmoid", "affine"] = "sigmoid"  # [-1, 1] -> [0, 1] excitation map
+    reset: Literal["pregrasp", "approach"] = "pregrasp"  # approach: planned free-space reach first
+    approach_steps: int = 25  # 20 ms steps of the planned approach (reset="approach")
+    approach_lift: float = 0.05  # m the rest posture's shoulder is raised above the pre-grasp
     init_qpos_noise: float = 0.0  # uniform noise (rad or m) on the hand joints at reset, seeded
     num_threads: int | None = None  # physics threads; default: the cores this process may use
     substeps: int = 10  # 2 ms MuJoCo steps per 20 ms policy step
@@ -38,6 +41,10 @@ class EnvConfig:
     def __post_init__(self):
         if self.muscle_action not in ("sigmoid", "affine"):
             raise ValueError(f"muscle_action must be 'sigmoid' or 'affine', got {self.muscle_action!r}")
+        if self.reset not in ("pregrasp", "approach"):
+            raise ValueError(f"reset must be 'pregrasp' or 'approach', got {self.reset!r}")
+        if self.approach_steps < 1:
+            raise ValueError("approach_steps must be >= 1")
         if not self.target_lookahead or min(self.target_lookahead) < 0:
             raise ValueError("target_lookahead must be a non-empty tuple of non-negative step offsets")
         if self.time_encoding_dims % 2:

@@ -115,9 +115,43 @@ class TrackingBatch:
             qpos[:, :HAND_DOF] = np.clip(qpos[:, :HAND_DOF] + self.config.init_qpos_noise * noise, *self._hand_range.T)
         zeros_v = np.zeros((len(env_ids), self.backend.nv))
         self.backend.set_state(env_ids, qpos, zeros_v, np.zeros((len(env_ids), self.backend.na)))
+        if self.config.reset == "approach":
+            self._approach(np.sort(env_ids), qpos[np.argsort(env_ids)])
         self.step_count[env_ids] = 0
         for values in list(self._stats.values()) + list(self._term_sums.values()):
             values[env_ids] = 0.0
+
+    def _approach(self, env_ids: np.ndarray, pregrasp: np.ndarray) -> None:
+        """The paper's (PGDM's) planned free-space approach from a rest posture to the pre-grasp.
+
+        Rest: hand joints at 0 (open, clipped to range), shoulder at the pre-grasp raised by
+        ``approach_lift``. A minimum-jerk joint path to the pre-grasp is imposed on the hand every
+        20 ms while the object is simulated (gravity, table, any contact), shoulder actuators tracking
+        the plan and muscles relaxed. The hand then sits exactly at the pre-grasp at rest, the clock
+        restarts at 0 and the policy takes over with the object where the approach left it.
+        """
+        hand = slice(0, HAND_DOF)
+        rest = np.clip(np.zeros_like(pregrasp[:, hand]), *self._hand_range.T)
+        rest[:, :NUM_ARM] = pregrasp[:, :NUM_ARM]
+        rest[:, 2] = np.clip(rest[:, 2] + self.config.approach_lift, *self._hand_range[2])
+        steps = self.config.approach_steps
+        phase = np.arange(steps + 1) / steps
+        blend = 10 * phase**3 - 15 * phase**4 + 6 * phase**5  # minimum jerk
+        path = rest[None] + blend[:, None, None] * (pregrasp[None, :, hand] - rest[None])
+        ctrl = np.zeros((len(env_ids), self.backend.nu))
+        for k in range(1, steps + 1):
+            self.backend.qpos[env_ids, hand] = path[k - 1]
+            self.backend.qvel[env_ids, hand] = (path[k] - path[k - 1]) / CONTROL_DT
+            ctrl[:, :NUM_ARM] = np.clip(path[k, :, :NUM_ARM], self._arm_ctrl_range[:, 0], self._arm_ctrl_range[:, 1])
+            failed = self.backend.step(ctrl, self.config.substeps, env_ids)
+            if failed.any():  # fall back to the plain pre-grasp for those
+                bad = env_ids[failed]
+                self.backend.set_state(bad, pregrasp[failed], np.zeros((len(bad), self.backend.nv)),
+                                       np.zeros((len(bad), self.backend.na)))
+        self.backend.qpos[env_ids, hand] = pregrasp[:, hand]
+        self.backend.qvel[env_ids, hand] = 0.0
+        self.backend.act[env_ids] = 0.0
+        self.backend.time[env_ids] = 0.0
 
     def reseed(self, seed: int | None) -> None:
         self._rngs = [np.random.default_rng(None if seed is None else seed + i) for i in range(self.num_envs)]
