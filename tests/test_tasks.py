@@ -36,8 +36,8 @@ def test_derived_ablation_sets_follow_their_rules():
     outside = min(spread[n].sum() for n in OOD43 if n not in sets["alt-homogeneous14"])
     assert inside <= outside
     # the diverse alternative is spread like myodex14, the homogeneous one is not
-    mean = lambda names: np.mean([spread.get(n, 0) if n in spread else np.array(get_task(n).spread) / np.array([get_task(m).spread for m in PAPER57]).max(0) for n in names], axis=0)
-    assert mean(sets["alt-homogeneous14"]).sum() < mean(sets["alt-diverse14"]).sum()
+    total = lambda names: np.mean([spread[n] for n in names], axis=0).sum()
+    assert total(sets["alt-homogeneous14"]) < total(sets["alt-diverse14"])
     task_sets.cache_clear()
     assert task_sets() == sets  # deterministic
 
