@@ -63,10 +63,8 @@ def _cmd_play(args: argparse.Namespace) -> int:
 
     def snapshot():
         if renderer is not None:
-            batch = env.batch
-            step = min(int(batch.step_count[0]), batch._target_pos.shape[1] - 1)
-            frames.append(renderer.frame(batch.backend.qpos[0], batch._target_pos[batch.task_index[0], step],
-                                         batch._target_quat[batch.task_index[0], step]))
+            target_pos, target_quat = env.batch.target_pose(env.batch.step_count)
+            frames.append(renderer.frame(env.batch.backend.qpos[0], target_pos[0], target_quat[0]))
 
     snapshot()
     while True:

@@ -91,12 +91,10 @@ class RolloutBackend:
     def act(self) -> np.ndarray:
         return self.state[:, self._act]
 
-    def set_state(self, env_ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, act: np.ndarray) -> None:
-        """Overwrite the state of some environments (time restarts at 0)."""
+    def set_state(self, env_ids: np.ndarray, qpos: np.ndarray) -> None:
+        """Put some environments at ``qpos`` at rest: zero velocity and muscle activation, time 0."""
         self.state[env_ids] = 0.0
         self.state[env_ids, self._qpos] = qpos
-        self.state[env_ids, self._qvel] = qvel
-        self.state[env_ids, self._act] = act
 
     def step(self, ctrl: np.ndarray, substeps: int, env_ids: np.ndarray | None = None) -> np.ndarray:
         """Hold ``ctrl`` for ``substeps`` MuJoCo steps in every environment (or only in ``env_ids``).

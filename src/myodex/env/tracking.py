@@ -49,7 +49,7 @@ class TrackingBatch:
         self.layout = ObservationLayout(tuple(self.config.target_lookahead), self.config.time_encoding_dims)
         self._setup_model_constants(models)
         self._setup_references()
-        self._rngs = [np.random.default_rng(None if seed is None else seed + i) for i in range(self.num_envs)]
+        self.reseed(seed)
         self.step_count = np.zeros(self.num_envs, dtype=int)
         self._stats = {k: np.zeros(self.num_envs) for k in ("success_steps", "position_error", "orientation_error", "return", "simulated_steps")}
         self._term_sums: dict[str, np.ndarray] = {}
@@ -113,8 +113,7 @@ class TrackingBatch:
         if self.config.init_qpos_noise > 0:
             noise = np.array([self._rngs[i].uniform(-1, 1, HAND_DOF) for i in env_ids]).reshape(len(env_ids), HAND_DOF)
             qpos[:, :HAND_DOF] = np.clip(qpos[:, :HAND_DOF] + self.config.init_qpos_noise * noise, *self._hand_range.T)
-        zeros_v = np.zeros((len(env_ids), self.backend.nv))
-        self.backend.set_state(env_ids, qpos, zeros_v, np.zeros((len(env_ids), self.backend.na)))
+        self.backend.set_state(env_ids, qpos)
         if self.config.reset == "approach":
             self._approach(np.sort(env_ids), qpos[np.argsort(env_ids)])
         self.step_count[env_ids] = 0
@@ -139,19 +138,18 @@ class TrackingBatch:
         blend = 10 * phase**3 - 15 * phase**4 + 6 * phase**5  # minimum jerk
         path = rest[None] + blend[:, None, None] * (pregrasp[None, :, hand] - rest[None])
         ctrl = np.zeros((len(env_ids), self.backend.nu))
+        fell_back = np.zeros(len(env_ids), dtype=bool)
         for k in range(1, steps + 1):
             self.backend.qpos[env_ids, hand] = path[k - 1]
             self.backend.qvel[env_ids, hand] = (path[k] - path[k - 1]) / CONTROL_DT
             ctrl[:, :NUM_ARM] = np.clip(path[k, :, :NUM_ARM], self._arm_ctrl_range[:, 0], self._arm_ctrl_range[:, 1])
-            failed = self.backend.step(ctrl, self.config.substeps, env_ids)
-            if failed.any():  # fall back to the plain pre-grasp for those
-                bad = env_ids[failed]
-                self.backend.set_state(bad, pregrasp[failed], np.zeros((len(bad), self.backend.nv)),
-                                       np.zeros((len(bad), self.backend.na)))
+            fell_back |= self.backend.step(ctrl, self.config.substeps, env_ids)
         self.backend.qpos[env_ids, hand] = pregrasp[:, hand]
         self.backend.qvel[env_ids, hand] = 0.0
         self.backend.act[env_ids] = 0.0
         self.backend.time[env_ids] = 0.0
+        if fell_back.any():  # a failed approach starts from the plain pre-grasp instead
+            self.backend.set_state(env_ids[fell_back], pregrasp[fell_back])
 
     def reseed(self, seed: int | None) -> None:
         self._rngs = [np.random.default_rng(None if seed is None else seed + i) for i in range(self.num_envs)]
@@ -176,6 +174,14 @@ class TrackingBatch:
         return ctrl
 
     # ------------------------------------------------------------------ geometry
+    def target_pose(self, steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Desired object position (reference frame) and orientation of every env at its step ``steps``.
+
+        Steps past the end of a reference hold its last frame.
+        """
+        steps = np.minimum(steps, self._target_pos.shape[1] - 1)
+        return self._target_pos[self.task_index, steps], self._target_quat[self.task_index, steps]
+
     def geometry(self):
         """Object pose (reference frame), hand-to-object vector and the looked-ahead targets."""
         qpos = self.backend.qpos
@@ -203,9 +209,7 @@ class TrackingBatch:
         hand-object distance rule: nothing moves the hand here, so the object leaving it is expected.
         (The shipped demonstrated hand trajectories do not start at the pre-grasp and cannot be used.)
         """
-        next_step = np.minimum(self.step_count + 1, self._target_pos.shape[1] - 1)
-        pos = self._target_pos[self.task_index, next_step]
-        quat = self._target_quat[self.task_index, next_step]
+        pos, quat = self.target_pose(self.step_count + 1)
         state = self.backend.state
         state[:, 0] += self.config.substeps * self.backend.timestep
         self.backend.qpos[:, self._object_qpos] = np.concatenate([pos, rotations.to_intrinsic_xyz(quat)], axis=1)
@@ -215,8 +219,7 @@ class TrackingBatch:
     def _advance(self, failed: np.ndarray, hand_rule: bool = True) -> StepResult:
         self.step_count += 1
         object_pos, object_quat, hand_to_object, target_pos, target_quat = self.geometry()
-        tgt_pos = self._target_pos[self.task_index, self.step_count]
-        tgt_quat = self._target_quat[self.task_index, self.step_count]
+        tgt_pos, tgt_quat = self.target_pose(self.step_count)
         position_error = np.linalg.norm(object_pos - tgt_pos, axis=1)
         orientation_error = rotations.angle_between(object_quat, tgt_quat)
         terms = reward_terms(

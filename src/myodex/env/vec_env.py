@@ -41,15 +41,11 @@ class MyoDexVecEnv(VecEnv):
         observation_space, action_space = spaces(self.batch)
         super().__init__(len(env_tasks), observation_space, action_space)
         self.env_tasks = list(env_tasks)
-        self._seed = seed
         self._actions: np.ndarray | None = None
         self._episode_start = np.full(self.num_envs, time.perf_counter())
         self.last_reward_terms: dict[str, np.ndarray] = {}
 
     def reset(self) -> VecEnvObs:
-        if self._seeds and self._seeds[0] is not None:
-            self.batch.reseed(self._seeds[0])
-        self._reset_seeds()
         self.batch.reset(np.arange(self.num_envs))
         self._episode_start[:] = time.perf_counter()
         return self.batch.observe()
