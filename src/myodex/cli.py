@@ -46,50 +46,124 @@ def _cmd_bench_env(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_episode(label: str, metrics: dict, frames: list, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(metrics, indent=1))
+        return
+    print(f"{label}: success {metrics['success']:.3f}  object error {metrics['object_error']:.4f} m  "
+          f"orientation error {metrics['orientation_error']:.4f} rad  solved {metrics['solved']}  "
+          f"steps {metrics['episode_length']}")
+    if "video" in metrics:
+        print(f"video: {metrics['video']} ({len(frames)} frames)")
+
+
+def _record(task, step, batch, video: str | None) -> tuple[dict, list]:
+    from myodex.render import EpisodeRenderer, record_episode, write_video
+
+    renderer = EpisodeRenderer(task) if video else None
+    metrics, frames = record_episode(batch, step, renderer)
+    if renderer is not None:
+        renderer.close()
+        metrics["video"] = str(write_video(frames, video))
+    return metrics, frames
+
+
 def _cmd_play(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from myodex import make_env
-    from myodex.env.tracking import ACTION_SIZE
+    from myodex.env import ACTION_SIZE, TrackingBatch
 
-    env = make_env(args.task)
-    env.reset(seed=args.seed)
-    renderer = None
-    frames = []
-    if args.video:
-        from myodex.render import EpisodeRenderer
+    task = _single_task(args.task)
+    batch = TrackingBatch([task], seed=args.seed)
+    zero = np.zeros((1, ACTION_SIZE))
+    step = (lambda _: batch.step_kinematic()) if args.kinematic else (lambda _: batch.step(zero))
+    metrics, frames = _record(task, step, batch, args.video)
+    mode = "kinematic reference" if args.kinematic else "physics, zero action"
+    _print_episode(f"{task.name} ({mode})", metrics, frames, args.json)
+    return 0
 
-        renderer = EpisodeRenderer(env.task)
 
-    def snapshot():
-        if renderer is not None:
-            target_pos, target_quat = env.batch.target_pose(env.batch.step_count)
-            frames.append(renderer.frame(env.batch.backend.qpos[0], target_pos[0], target_quat[0]))
+def _single_task(name: str):
+    from myodex.tasks import resolve_tasks
 
-    snapshot()
-    while True:
-        if args.kinematic:
-            _, _, terminated, truncated, info = env.step_kinematic()
-        else:
-            _, _, terminated, truncated, info = env.step(np.zeros(ACTION_SIZE))
-        snapshot()
-        if terminated or truncated:
-            break
-    metrics = info["episode_metrics"]
-    if renderer is not None:
-        from myodex.render import write_video
+    tasks = resolve_tasks(name)
+    if len(tasks) != 1:
+        raise ValueError(f"{name!r} names {len(tasks)} tasks; give exactly one task")
+    return tasks[0]
 
-        renderer.close()
-        metrics["video"] = str(write_video(frames, args.video))
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from myodex.env import EnvConfig
+    from myodex.rl import PPOConfig, TrainConfig, train
+    from myodex.rl.config import apply_overrides
+
+    config = TrainConfig(
+        tasks=args.tasks, iterations=args.iterations, num_envs=args.num_envs, seed=args.seed,
+        eval_every=args.eval_every, eval_episodes=args.eval_episodes, checkpoint_every=args.checkpoint_every,
+        checkpoint_at=tuple(args.checkpoint_at), env=apply_overrides(EnvConfig(), args.env),
+        ppo=apply_overrides(PPOConfig(), args.ppo),
+    )
+    result = train(config, args.run_dir, progress=not args.no_progress)
+    det = [r for r in result.final_metrics if r["mode"] == "deterministic"]
+    print(f"run {result.run_dir}: {result.iteration} iterations "
+          f"({result.iteration * config.ppo.samples_per_iteration:,} samples), {result.wall_time_s:.0f} s of training")
+    if det:
+        _print_metric_table(det)
+    return 0
+
+
+def _print_metric_table(rows: list[dict]) -> None:
+    print(f"{'task':26s} {'mode':13s} {'success':>7s} {'obj err (m)':>11s} {'orient (rad)':>12s} {'solved':>6s}")
+    for r in rows:
+        print(f"{r['task']:26s} {r['mode']:13s} {r['success']:7.3f} {r['object_error']:11.4f} "
+              f"{r['orientation_error']:12.4f} {str(r['solved']):>6s}")
+    if len(rows) > 1:
+        import numpy as np
+
+        print(f"{'mean':26s} {'':13s} {np.mean([r['success'] for r in rows]):7.3f} "
+              f"{np.mean([r['object_error'] for r in rows]):11.4f} {np.mean([r['orientation_error'] for r in rows]):12.4f} "
+              f"{sum(r['solved'] for r in rows):3d}/{len(rows)}")
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from myodex.rl import TrainedPolicy, evaluate
+    from myodex.tasks import resolve_tasks
+
+    policy = TrainedPolicy.load(args.checkpoint)
+    tasks = resolve_tasks(args.tasks or policy.train_config.tasks)
+    mode = "stochastic" if args.stochastic else "deterministic"
+    rows = evaluate(policy, tasks, episodes=args.episodes, modes=(mode,), object_position_noise_mm=args.obs_noise_mm,
+                    seed=args.seed)
     if args.json:
-        print(json.dumps(metrics, indent=1))
+        print(json.dumps(rows, indent=1))
     else:
-        mode = "kinematic reference" if args.kinematic else "physics, zero action"
-        print(f"{args.task} ({mode}): success {metrics['success']:.3f}  object error {metrics['object_error']:.4f} m  "
-              f"orientation error {metrics['orientation_error']:.4f} rad  solved {metrics['solved']}  "
-              f"steps {metrics['episode_length']}")
-        if "video" in metrics:
-            print(f"video: {metrics['video']} ({len(frames)} frames)")
+        print(f"{policy.path} (iteration {policy.iteration}), {args.episodes} episodes per task, "
+              f"object position noise {args.obs_noise_mm:g} mm")
+        _print_metric_table(rows)
+    return 0
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from myodex.env import TrackingBatch
+    from myodex.rl import TrainedPolicy
+
+    policy = TrainedPolicy.load(args.checkpoint)
+    task = _single_task(args.task)
+    batch = TrackingBatch([task], policy.train_config.env, seed=args.seed)
+    rng = np.random.default_rng(args.seed)
+    metrics, frames = _record(task, lambda obs: batch.step(policy.act(obs, not args.stochastic, rng)), batch, args.out)
+    _print_episode(f"{task.name} ({policy.path.name}, {'stochastic' if args.stochastic else 'deterministic'})",
+                   metrics, frames, args.json)
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from myodex.plotting import plot_learning_curves
+
+    out = plot_learning_curves(args.run_dir, args.out, mode=args.mode)
+    print(f"wrote {out}")
     return 0
 
 
@@ -120,17 +194,68 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--seed", type=int, default=0)
     play.add_argument("--json", action="store_true")
     play.set_defaults(func=_cmd_play)
+
+    train = sub.add_parser("train", help="PPO: a single-task expert or the multi-task agent (resumes a run)")
+    train.add_argument("--tasks", required=True, help="task, set (e.g. myodex14) or comma list")
+    train.add_argument("--iterations", type=int, default=12_500, help="PPO iterations of 4096 samples (paper: 12500)")
+    train.add_argument("--run-dir", required=True, help="run directory; the same command again resumes it")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--num-envs", type=int, default=32, help="parallel environments (divides 4096)")
+    train.add_argument("--eval-every", type=int, default=50, help="iterations between evaluations (0: only at the end)")
+    train.add_argument("--eval-episodes", type=int, default=5, help="episodes per task and mode")
+    train.add_argument("--checkpoint-every", type=int, default=50, help="iterations between resumable checkpoints")
+    train.add_argument("--checkpoint-at", type=_int_list, default=(), help="iterations whose checkpoints are kept, e.g. 2500,7500,12500")
+    train.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override (repeatable)")
+    train.add_argument("--ppo", action="append", default=[], metavar="KEY=VALUE", help="PPOConfig override (repeatable)")
+    train.add_argument("--no-progress", action="store_true", help="no progress bar")
+    train.set_defaults(func=_cmd_train)
+
+    evaluate = sub.add_parser("eval", help="the paper's metrics of a checkpoint, per task (zero-shot works alike)")
+    evaluate.add_argument("checkpoint", help="iter_<N>.zip, or a run directory for its latest checkpoint")
+    evaluate.add_argument("--tasks", help="task, set or comma list (default: the tasks it was trained on)")
+    evaluate.add_argument("--episodes", type=int, default=5)
+    modes = evaluate.add_mutually_exclusive_group()
+    modes.add_argument("--deterministic", action="store_true", help="mean action (default)")
+    modes.add_argument("--stochastic", action="store_true", help="sample from the policy")
+    evaluate.add_argument("--obs-noise-mm", type=float, default=0.0, help="Gaussian noise (std) on the observed object position")
+    evaluate.add_argument("--seed", type=int, default=0)
+    evaluate.add_argument("--json", action="store_true")
+    evaluate.set_defaults(func=_cmd_eval)
+
+    render = sub.add_parser("render", help="offscreen video of a policy rollout, target drawn as a ghost")
+    render.add_argument("checkpoint", help="iter_<N>.zip, or a run directory for its latest checkpoint")
+    render.add_argument("--task", required=True)
+    render.add_argument("--out", required=True, help="video path (.mp4)")
+    render.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
+    render.add_argument("--seed", type=int, default=0)
+    render.add_argument("--json", action="store_true")
+    render.set_defaults(func=_cmd_render)
+
+    plot = sub.add_parser("plot", help="learning curves of a run: success and object error per task over samples")
+    plot.add_argument("run_dir")
+    plot.add_argument("--out", help="PNG path (default: RUN_DIR/curves.png)")
+    plot.add_argument("--mode", choices=("deterministic", "stochastic"), default="deterministic")
+    plot.set_defaults(func=_cmd_plot)
     return parser
+
+
+def _int_list(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGPIPE, signal.SIG_DFL)  # `myodex tasks | head` ends quietly
     args = build_parser().parse_args(argv)
+    from myodex.rl.checkpoint import CheckpointError
+    from myodex.rl.run_dir import ConfigMismatchError
     from myodex.tasks import UnknownTaskError
 
     try:
         return args.func(args)
-    except UnknownTaskError as error:
+    except (UnknownTaskError, CheckpointError, ConfigMismatchError, ValueError, FileNotFoundError) as error:
         print(f"myodex: error: {error}", file=sys.stderr)
         return 2
 

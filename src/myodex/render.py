@@ -60,6 +60,26 @@ class EpisodeRenderer:
         self.renderer.close()
 
 
+def record_episode(batch, step, renderer: EpisodeRenderer | None = None) -> tuple[dict, list[np.ndarray]]:
+    """Run environment 0 of ``batch`` for one episode, ``step(observation) -> StepResult`` advancing
+    it; returns the episode's metrics and, with a renderer, one frame per step (target as a ghost)."""
+    frames: list[np.ndarray] = []
+
+    def snapshot():
+        if renderer is not None:
+            target_pos, target_quat = batch.target_pose(batch.step_count)
+            frames.append(renderer.frame(batch.backend.qpos[0], target_pos[0], target_quat[0]))
+
+    observation = batch.observe()
+    snapshot()
+    while True:
+        result = step(observation)
+        observation = result.observation
+        snapshot()
+        if result.terminated[0] or result.truncated[0]:
+            return batch.episode_metrics(0), frames
+
+
 def write_video(frames: list[np.ndarray], path: str | Path, fps: int = round(1 / CONTROL_DT)) -> Path:
     import imageio.v2 as imageio
 

@@ -153,6 +153,7 @@ class TrackingBatch:
 
     def reseed(self, seed: int | None) -> None:
         self._rngs = [np.random.default_rng(None if seed is None else seed + i) for i in range(self.num_envs)]
+        self._noise_rng = np.random.default_rng(None if seed is None else [seed, self.num_envs])
 
     def controls(self, actions: np.ndarray) -> np.ndarray:
         """Map actions in [-1, 1] to MuJoCo controls: shoulder position targets and muscle excitations."""
@@ -194,8 +195,20 @@ class TrackingBatch:
         return pos - self._object_rest, rotations.from_matrix(rot), hand_to_object, target_pos, target_quat
 
     def observe(self) -> np.ndarray:
-        self._last_observation = build_observation(self.layout, self.backend.qpos, self.backend.qvel, *self.geometry(), self.step_count)
+        self._last_observation = self._observation(*self.geometry())
         return self._last_observation
+
+    def _observation(self, object_pos, object_quat, hand_to_object, target_pos, target_quat) -> np.ndarray:
+        """The policy's view. Observation noise shifts the sensed object position, so every feature
+        derived from it (object position, hand-to-object, target errors) moves consistently; reward
+        and metrics always use the true state."""
+        if self.config.object_position_noise > 0:
+            noise = self._noise_rng.normal(0.0, self.config.object_position_noise, object_pos.shape)
+            object_pos, hand_to_object = object_pos + noise, hand_to_object + noise
+        return build_observation(
+            self.layout, self.backend.qpos, self.backend.qvel, object_pos, object_quat, hand_to_object,
+            target_pos, target_quat, self.step_count,
+        )
 
     # ------------------------------------------------------------------ stepping
     def step(self, actions: np.ndarray) -> StepResult:
@@ -247,10 +260,7 @@ class TrackingBatch:
             self._term_sums.setdefault(name, np.zeros(self.num_envs))
             self._term_sums[name] += value
 
-        observation = build_observation(
-            self.layout, self.backend.qpos, self.backend.qvel, object_pos, object_quat, hand_to_object,
-            target_pos, target_quat, self.step_count,
-        )
+        observation = self._observation(object_pos, object_quat, hand_to_object, target_pos, target_quat)
         # A failed simulation's state is garbage: its episode ends on the last finite observation.
         observation[failed] = self._last_observation[failed]
         self._last_observation = observation

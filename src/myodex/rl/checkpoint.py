@@ -1,0 +1,150 @@
+"""Checkpoints: one zip holding the SB3 model (policy + optimizer), the observation-normalisation
+statistics and a JSON header, written atomically; and ``TrainedPolicy``, the inference view of one.
+
+Layout of ``iter_<N>.zip``::
+
+    checkpoint.json       format, iteration, samples, wall time, the run's TrainConfig as a dict
+    model.zip             stable_baselines3 ``PPO.save`` (weights, optimizer state, hyperparameters)
+    observation_rms.npz   running mean / var / count used to normalise observations
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FORMAT = "myodex-checkpoint-1"
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint that cannot be used; the message names the file and the reason."""
+
+
+@dataclass
+class ObservationStats:
+    mean: np.ndarray
+    var: np.ndarray
+    count: float
+    clip: float
+    enabled: bool
+
+    def normalize(self, observation: np.ndarray) -> np.ndarray:
+        if not self.enabled:
+            return np.asarray(observation, dtype=np.float32)
+        scaled = (observation - self.mean) / np.sqrt(self.var + 1e-8)
+        return np.clip(scaled, -self.clip, self.clip).astype(np.float32)
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write-then-rename in the same folder, fsynced: a kill leaves the old file or the new one."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "wb") as handle:
+        handle.write(data)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(tmp, path)
+    directory = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(directory)
+    finally:
+        os.close(directory)
+
+
+def save_checkpoint(path: Path, model, stats: ObservationStats, header: dict[str, Any]) -> None:
+    model_bytes = io.BytesIO()
+    model.save(model_bytes)
+    stats_bytes = io.BytesIO()
+    np.savez(stats_bytes, mean=stats.mean, var=stats.var, count=stats.count, clip=stats.clip, enabled=stats.enabled)
+    archive = io.BytesIO()
+    with zipfile.ZipFile(archive, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("checkpoint.json", json.dumps({"format": FORMAT, **header}, indent=1))
+        zf.writestr("model.zip", model_bytes.getvalue())
+        zf.writestr("observation_rms.npz", stats_bytes.getvalue())
+    write_atomic(Path(path), archive.getvalue())
+
+
+def read_checkpoint(path: str | Path, env=None):
+    """Returns ``(model, stats, header)``; any defect raises ``CheckpointError`` naming ``path``."""
+    from stable_baselines3 import PPO
+
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint file")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            names = set(zf.namelist())
+            missing = {"checkpoint.json", "model.zip", "observation_rms.npz"} - names
+            if missing:
+                raise CheckpointError(f"{path}: not a myodex checkpoint (missing {sorted(missing)})")
+            header = json.loads(zf.read("checkpoint.json"))
+            model_bytes = zf.read("model.zip")
+            arrays = np.load(io.BytesIO(zf.read("observation_rms.npz")))
+            stats = ObservationStats(
+                arrays["mean"], arrays["var"], float(arrays["count"]), float(arrays["clip"]), bool(arrays["enabled"])
+            )
+    except CheckpointError:
+        raise
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, KeyError, ValueError, OSError, EOFError) as error:
+        raise CheckpointError(f"{path}: corrupt checkpoint ({type(error).__name__}: {error}); "
+                              "delete it to resume from an earlier one") from None
+    if header.get("format") != FORMAT:
+        raise CheckpointError(f"{path}: format {header.get('format')!r}, this myodex reads {FORMAT!r}")
+    try:
+        model = PPO.load(io.BytesIO(model_bytes), env=env, device="cpu")
+    except ValueError as error:  # SB3: observation/action spaces differ from the env's
+        raise CheckpointError(f"{path}: incompatible with this environment ({error})") from None
+    except Exception as error:  # noqa: BLE001 - torch/pickle raise many types for damaged payloads
+        raise CheckpointError(f"{path}: model payload unreadable ({type(error).__name__}: {error})") from None
+    if stats.mean.shape != model.observation_space.shape:
+        raise CheckpointError(f"{path}: normalisation statistics {stats.mean.shape} do not match the policy's "
+                              f"observation {model.observation_space.shape}")
+    return model, stats, header
+
+
+class TrainedPolicy:
+    """A checkpoint ready to act: normalises observations and samples or takes the mean action.
+
+    Stochastic actions are drawn with this object's own numpy generator, so evaluation is
+    reproducible and never disturbs the training process's global torch random state.
+    """
+
+    def __init__(self, model, stats: ObservationStats, header: dict[str, Any], path: Path | None = None):
+        self.model, self.stats, self.header, self.path = model, stats, header, path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "TrainedPolicy":
+        from myodex.rl.run_dir import resolve_checkpoint
+
+        path = resolve_checkpoint(path)
+        return cls(*read_checkpoint(path), path=path)
+
+    @property
+    def train_config(self):
+        from myodex.rl.config import TrainConfig
+
+        return TrainConfig.from_dict(self.header["config"])
+
+    @property
+    def iteration(self) -> int:
+        return int(self.header["iteration"])
+
+    def act(self, observation: np.ndarray, deterministic: bool | np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Actions for a batch; ``deterministic`` may be one flag or one per row."""
+        import torch
+
+        obs = torch.as_tensor(self.stats.normalize(observation))
+        with torch.no_grad():
+            distribution = self.model.policy.get_distribution(obs).distribution
+            mean = distribution.mean.numpy()
+            std = distribution.stddev.numpy()
+        sample = mean + std * rng.standard_normal(mean.shape).astype(np.float32)
+        mask = np.broadcast_to(np.asarray(deterministic, dtype=bool), mean.shape[:1])
+        return np.clip(np.where(mask[:, None], mean, sample), -1.0, 1.0)

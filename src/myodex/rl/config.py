@@ -1,0 +1,162 @@
+"""Typed training configuration. Defaults are the paper's (appendix table); where it is silent, the
+settings of the code it builds on, each with its source (docs/training.md lists them)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import typing
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+from myodex import __version__
+from myodex.env.config import EnvConfig, RewardConfig
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    samples_per_iteration: int = 4096  # paper; = n_steps * num_envs
+    gamma: float = 0.95  # paper
+    gae_lambda: float = 0.95  # paper
+    vf_coef: float = 0.5  # paper (c1)
+    ent_coef: float = 0.001  # paper (c2)
+    clip_range: float = 0.2  # paper
+    batch_size: int = 256  # paper
+    n_epochs: int = 5  # paper
+    policy_layers: tuple[int, ...] = (256, 128)  # paper
+    value_layers: tuple[int, ...] = (256, 128)  # paper
+    learning_rate: float = 1e-5  # TCDM experiments/agent/ppo.yaml; myosuite hydra_myo_sb3_ppo_config.yaml
+    activation: str = "tanh"  # SB3 default, kept by TCDM's ActorCriticPolicy
+    log_std_init: float = -1.6  # TCDM ppo.yaml (std 0.2)
+    max_grad_norm: float = 0.5  # SB3 default, kept by TCDM
+    normalize_observations: bool = True  # myosuite agents/sb3_job_script.py: VecNormalize(norm_obs=True)
+    clip_observations: float = 10.0  # same source (clip_obs=10)
+
+    def __post_init__(self):
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}")
+        if self.samples_per_iteration % self.batch_size:
+            raise ValueError(
+                f"samples_per_iteration={self.samples_per_iteration} is not a multiple of batch_size={self.batch_size}"
+            )
+
+
+ACTIVATIONS = ("tanh", "relu", "elu")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run. ``tasks`` is what the user typed (task, set or comma list); the resolved
+    names are stored beside it so a run stays reproducible if a set's definition changes."""
+
+    tasks: str
+    iterations: int = 12_500  # the paper's MyoDex prior
+    num_envs: int = 32
+    seed: int = 0
+    eval_every: int = 50  # iterations; 0 disables periodic evaluation (the final one still runs)
+    eval_episodes: int = 5  # per task and per mode (deterministic, stochastic)
+    checkpoint_every: int = 50  # iterations, for resuming; only the newest `keep_checkpoints` are kept
+    keep_checkpoints: int = 2
+    checkpoint_at: tuple[int, ...] = ()  # kept forever (e.g. the paper's 2500, 7500, 12500, 37500)
+    init_from: str | None = None  # checkpoint to start from (fine-tuning); None: from scratch
+    env: EnvConfig = field(default_factory=EnvConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+
+    def __post_init__(self):
+        if self.iterations < 1:
+            raise ValueError("iterations must be >= 1")
+        if self.ppo.samples_per_iteration % self.num_envs:
+            divisors = [k for k in (8, 16, 32, 64, 128) if self.ppo.samples_per_iteration % k == 0]
+            raise ValueError(
+                f"samples_per_iteration={self.ppo.samples_per_iteration} must be a multiple of "
+                f"num_envs={self.num_envs}; try --num-envs {' / '.join(map(str, divisors))}"
+            )
+        if min(self.eval_every, self.checkpoint_every, self.eval_episodes - 1, self.keep_checkpoints - 1) < 0:
+            raise ValueError("eval_every and checkpoint_every must be >= 0, eval_episodes and keep_checkpoints >= 1")
+
+    @property
+    def n_steps(self) -> int:
+        return self.ppo.samples_per_iteration // self.num_envs
+
+    def to_dict(self) -> dict[str, Any]:
+        from myodex.tasks import resolve_tasks
+
+        data = dataclasses.asdict(self)
+        data["task_names"] = [t.name for t in resolve_tasks(self.tasks)]
+        data["myodex_version"] = __version__
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "TrainConfig":
+        data = {k: v for k, v in data.items() if k not in ("task_names", "myodex_version")}
+        env = dict(data.pop("env", {}))
+        env["reward"] = _build(RewardConfig, env.get("reward", {}))
+        data["env"] = _build(EnvConfig, env)
+        data["ppo"] = _build(PPOConfig, data.get("ppo", {}))
+        return _build(cls, data)
+
+
+# Keys that may change between a run and its resumption: extending the budget is a resume, and
+# the physics thread count is a property of the machine, not of the results.
+RESUMABLE_KEYS = ("iterations", "myodex_version", "env.num_threads")
+
+
+def config_differences(stored: dict[str, Any], current: dict[str, Any]) -> list[str]:
+    """Dotted keys whose values differ (JSON round trip first, so tuples compare equal to lists)."""
+    a, b = _flatten(json.loads(json.dumps(stored))), _flatten(json.loads(json.dumps(current)))
+    return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k) and k not in RESUMABLE_KEYS)
+
+
+def apply_overrides(config: Any, assignments: Sequence[str]) -> Any:
+    """``["learning_rate=3e-4", "policy_layers=512,256"]`` applied to a dataclass, values parsed by field type."""
+    fields = {f.name: f for f in dataclasses.fields(config)}
+    hints = typing.get_type_hints(type(config))
+    changes = {}
+    for assignment in assignments:
+        key, sep, text = assignment.partition("=")
+        key = key.strip().replace("-", "_")
+        if not sep or key not in fields:
+            raise ValueError(
+                f"bad override {assignment!r} for {type(config).__name__}: expected KEY=VALUE with KEY one of "
+                f"{sorted(fields)}"
+            )
+        changes[key] = _parse(hints[key], text.strip(), key)
+    return dataclasses.replace(config, **changes)
+
+
+def _parse(hint: Any, text: str, key: str) -> Any:
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin is tuple:
+        return tuple(_parse(args[0], part, key) for part in text.split(",") if part.strip())
+    if type(None) in args:  # Optional[X]
+        return None if text.lower() in ("none", "null", "") else _parse(next(a for a in args if a is not type(None)), text, key)
+    if hint is bool:
+        if text.lower() not in ("true", "false", "1", "0", "yes", "no"):
+            raise ValueError(f"{key} expects true/false, got {text!r}")
+        return text.lower() in ("true", "1", "yes")
+    if hint in (int, float):
+        try:
+            return hint(text)
+        except ValueError:
+            raise ValueError(f"{key} expects {hint.__name__}, got {text!r}") from None
+    return text
+
+
+def _build(cls, values: dict[str, Any]):
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(values) - known
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} key(s) {sorted(unknown)}")
+    hints = typing.get_type_hints(cls)
+    converted = {k: tuple(v) if typing.get_origin(hints[k]) is tuple else v for k, v in values.items()}
+    return cls(**converted)
+
+
+def _flatten(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out = {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            out.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out

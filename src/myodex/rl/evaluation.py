@@ -1,0 +1,67 @@
+"""Policy evaluation with the paper's metrics: every (task, mode, episode) is one environment of a
+single batch, so an evaluation of 14 tasks x 2 modes x 5 episodes costs one batched rollout."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Sequence
+
+import numpy as np
+
+from myodex.env.config import EnvConfig
+from myodex.env.tracking import TrackingBatch
+from myodex.rl.checkpoint import TrainedPolicy
+from myodex.tasks import Task
+
+MODES = ("deterministic", "stochastic")
+AVERAGED = ("success", "object_error", "orientation_error", "return", "episode_length")
+
+
+def evaluate(
+    policy: TrainedPolicy,
+    tasks: Sequence[Task],
+    episodes: int = 5,
+    modes: Sequence[str] = MODES,
+    object_position_noise_mm: float = 0.0,
+    seed: int = 0,
+    env_config: EnvConfig | None = None,
+) -> list[dict[str, Any]]:
+    """One row per task and mode: mean S, E, O, return, length over ``episodes``; ``solved`` when the
+    mean success reaches the env's ``solved_success`` (0.8). The env configuration defaults to the
+    one the policy was trained with, so the observation layout always matches."""
+    unknown = set(modes) - set(MODES)
+    if unknown or not modes:
+        raise ValueError(f"modes must be a non-empty subset of {MODES}, got {list(modes)}")
+    if episodes < 1:
+        raise ValueError("episodes must be >= 1")
+    config = env_config or policy.train_config.env
+    config = dataclasses.replace(config, object_position_noise=object_position_noise_mm / 1000.0)
+    slots = [(mode, task) for mode in modes for task in tasks for _ in range(episodes)]
+    batch = TrackingBatch([task for _, task in slots], config, seed=seed)
+    if batch.layout.size != policy.model.observation_space.shape[0]:
+        raise ValueError(f"{policy.path}: policy observes {policy.model.observation_space.shape[0]} floats, "
+                         f"this environment configuration gives {batch.layout.size}")
+    deterministic = np.array([mode == "deterministic" for mode, _ in slots])
+    rng = np.random.default_rng([seed, 1])
+    finished: list[dict[str, Any] | None] = [None] * len(slots)
+    observation = batch.observe()
+    while any(m is None for m in finished):
+        result = batch.step(policy.act(observation, deterministic, rng))
+        ended = np.flatnonzero(result.terminated | result.truncated)
+        for i in ended:
+            if finished[i] is None:
+                finished[i] = batch.episode_metrics(i)
+        observation = result.observation
+        if ended.size:  # keeps finished slots inside their reference tables; their results are kept
+            batch.reset(ended)
+            observation = batch.observe()
+    rows = []
+    for mode in modes:
+        for task in tasks:
+            episodes_metrics = [m for (md, t), m in zip(slots, finished) if md == mode and t.name == task.name]
+            row = {"task": task.name, "mode": mode, "episodes": len(episodes_metrics)}
+            for key in AVERAGED:
+                row[key] = float(np.mean([m[key] for m in episodes_metrics]))
+            row["solved"] = bool(row["success"] >= config.solved_success)
+            rows.append(row)
+    return rows

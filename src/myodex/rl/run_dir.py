@@ -1,0 +1,168 @@
+"""The run directory, the contract between training and every later tool::
+
+    config.json               TrainConfig as a dict (+ resolved task names, package version)
+    metrics.csv               one row per evaluation x task x mode (METRIC_COLUMNS)
+    tensorboard/              SB3 losses, per-task training and evaluation metrics
+    checkpoints/iter_<N>.zip  see myodex.rl.checkpoint
+    checkpoints/latest.json   {"iteration": N, "file": "iter_<N>.zip"}
+
+Crash safety: checkpoints and the pointer are written atomically, metrics rows are fsynced as
+they are appended, and on resume every row newer than the checkpoint is dropped (those iterations
+are trained and evaluated again), so rows are never lost or duplicated.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import re
+from pathlib import Path
+from typing import Any, Iterable
+
+from myodex.rl.checkpoint import CheckpointError, write_atomic
+
+METRIC_COLUMNS = (
+    "iteration", "samples", "task", "mode", "success", "object_error", "orientation_error", "solved",
+    "return", "episode_length", "episodes", "wall_time_s",
+)
+_CHECKPOINT_NAME = re.compile(r"iter_(\d+)\.zip$")
+
+
+class ConfigMismatchError(ValueError):
+    """Resuming a run with a configuration that differs from the one it was started with."""
+
+
+class RunDirectory:
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.config_path = self.path / "config.json"
+        self.metrics_path = self.path / "metrics.csv"
+        self.checkpoint_dir = self.path / "checkpoints"
+        self.tensorboard_dir = self.path / "tensorboard"
+        self.latest_path = self.checkpoint_dir / "latest.json"
+
+    # ------------------------------------------------------------------ config
+    def prepare(self, config: dict[str, Any]) -> None:
+        """Create the run, or check that ``config`` matches the one it was started with."""
+        from myodex.rl.config import config_differences
+
+        self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
+        if self.config_path.exists():
+            try:
+                stored = json.loads(self.config_path.read_text())
+            except json.JSONDecodeError as error:
+                raise ConfigMismatchError(f"{self.config_path}: unreadable ({error})") from None
+            differing = config_differences(stored, config)
+            if differing:
+                details = "; ".join(f"{k}: run has {_lookup(stored, k)!r}, now {_lookup(config, k)!r}" for k in differing)
+                raise ConfigMismatchError(
+                    f"{self.path} was started with a different configuration ({details}). "
+                    "Use the original options to resume, or a new --run-dir."
+                )
+        write_atomic(self.config_path, json.dumps(config, indent=1).encode())
+
+    def stored_config(self) -> dict[str, Any]:
+        if not self.config_path.exists():
+            raise FileNotFoundError(f"{self.path} is not a training run (no config.json)")
+        return json.loads(self.config_path.read_text())
+
+    # ------------------------------------------------------------------ checkpoints
+    def checkpoint_path(self, iteration: int) -> Path:
+        return self.checkpoint_dir / f"iter_{iteration}.zip"
+
+    def checkpoints(self) -> dict[int, Path]:
+        found = {}
+        for path in self.checkpoint_dir.glob("iter_*.zip"):
+            match = _CHECKPOINT_NAME.match(path.name)
+            if match:
+                found[int(match.group(1))] = path
+        return dict(sorted(found.items()))
+
+    def latest_checkpoint(self) -> Path | None:
+        if not self.latest_path.exists():
+            return None
+        try:
+            pointer = json.loads(self.latest_path.read_text())
+            path = self.checkpoint_dir / pointer["file"]
+        except (json.JSONDecodeError, KeyError, TypeError) as error:
+            raise CheckpointError(f"{self.latest_path}: unreadable pointer ({error}); delete it to resume "
+                                  "from the newest iter_<N>.zip") from None
+        if not path.exists():
+            raise CheckpointError(f"{self.latest_path} points to {path}, which does not exist")
+        return path
+
+    def mark_latest(self, iteration: int, keep: int, milestones: Iterable[int]) -> None:
+        """Point at ``iter_<iteration>.zip`` and prune periodic checkpoints beyond the newest ``keep``."""
+        write_atomic(self.latest_path, json.dumps({"iteration": iteration, "file": self.checkpoint_path(iteration).name}).encode())
+        periodic = [it for it in self.checkpoints() if it not in set(milestones) and it <= iteration]
+        for it in periodic[:-keep]:
+            self.checkpoint_path(it).unlink(missing_ok=True)
+
+    # ------------------------------------------------------------------ metrics
+    def read_metrics(self) -> list[dict[str, Any]]:
+        """Complete rows only (a row cut by a kill is skipped), values typed."""
+        if not self.metrics_path.exists():
+            return []
+        rows = []
+        with open(self.metrics_path, newline="") as handle:
+            for raw in csv.DictReader(handle):
+                try:
+                    rows.append(_typed_row(raw))
+                except (TypeError, ValueError):
+                    continue
+        return rows
+
+    def append_metrics(self, rows: list[dict[str, Any]]) -> None:
+        new = not self.metrics_path.exists()
+        with open(self.metrics_path, "a", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=METRIC_COLUMNS, extrasaction="ignore")
+            if new:
+                writer.writeheader()
+            writer.writerows(rows)
+            handle.flush()
+            os.fsync(handle.fileno())
+
+    def truncate_metrics(self, last_iteration: int) -> None:
+        """Keep only rows at or before ``last_iteration`` (the checkpoint being resumed)."""
+        if not self.metrics_path.exists():
+            return
+        kept = [row for row in self.read_metrics() if row["iteration"] <= last_iteration]
+        text = io.StringIO()
+        writer = csv.DictWriter(text, fieldnames=METRIC_COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(kept)
+        write_atomic(self.metrics_path, text.getvalue().encode())
+
+
+def resolve_checkpoint(path: str | Path) -> Path:
+    """A checkpoint file, or a run directory / its checkpoints folder meaning its latest checkpoint."""
+    path = Path(path)
+    if path.is_dir():
+        run = RunDirectory(path.parent if path.name == "checkpoints" else path)
+        latest = run.latest_checkpoint()
+        if latest is None:
+            raise CheckpointError(f"{path}: no checkpoint yet (no {run.latest_path})")
+        return latest
+    return path
+
+
+def _typed_row(raw: dict[str, str]) -> dict[str, Any]:
+    if None in raw or any(raw.get(c) in (None, "") for c in METRIC_COLUMNS):
+        raise ValueError("incomplete row")
+    row: dict[str, Any] = dict(raw)
+    for key in ("iteration", "samples", "episodes"):
+        row[key] = int(raw[key])
+    for key in ("success", "object_error", "orientation_error", "return", "episode_length", "wall_time_s"):
+        row[key] = float(raw[key])
+    row["solved"] = raw["solved"] in ("True", "true", "1")
+    return row
+
+
+def _lookup(data: dict[str, Any], dotted: str) -> Any:
+    for part in dotted.split("."):
+        if not isinstance(data, dict) or part not in data:
+            return "<absent>"
+        data = data[part]
+    return data

@@ -1,0 +1,210 @@
+"""PPO training (stable-baselines3) of single-task experts and the multi-task MyoDex agent.
+
+One "iteration" is one PPO rollout of ``samples_per_iteration`` (4096) samples plus its update, so
+budgets read like the paper's. A multi-task run binds each environment of the batch to one task
+(balanced), so every iteration gathers experience from all tasks; metrics are kept per task.
+
+The loop is ``PPO.learn`` in chunks that end where something must happen: an evaluation (rows in
+metrics.csv), a checkpoint, or the end of the budget. Running the same command again resumes from
+the latest checkpoint (see myodex.rl.run_dir for the crash-safety rules).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import VecNormalize
+
+from myodex.env.vec_env import MyoDexVecEnv, assign_tasks
+from myodex.rl.checkpoint import ObservationStats, TrainedPolicy, read_checkpoint, save_checkpoint
+from myodex.rl.config import TrainConfig
+from myodex.rl.evaluation import evaluate
+from myodex.rl.run_dir import RunDirectory
+from myodex.tasks import resolve_tasks
+
+_ACTIVATION = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU}
+EVAL_SEED_OFFSET = 10_000  # evaluation episodes use their own fixed seed, the same at every evaluation
+
+
+@dataclass
+class TrainResult:
+    run_dir: Path
+    iteration: int
+    wall_time_s: float
+    final_metrics: list[dict[str, Any]]
+
+
+def build_model(env, config: TrainConfig) -> PPO:
+    """The paper's PPO. Action 0 is the pre-grasp shoulder posture with relaxed muscles, and SB3
+    initialises the action-mean bias at 0, so the initial mean action holds the pre-grasp (TCDM's
+    ``warm_start_mean``)."""
+    ppo = config.ppo
+    return PPO(
+        "MlpPolicy", env,
+        learning_rate=ppo.learning_rate, n_steps=config.n_steps, batch_size=ppo.batch_size,
+        n_epochs=ppo.n_epochs, gamma=ppo.gamma, gae_lambda=ppo.gae_lambda, clip_range=ppo.clip_range,
+        ent_coef=ppo.ent_coef, vf_coef=ppo.vf_coef, max_grad_norm=ppo.max_grad_norm,
+        policy_kwargs={
+            "net_arch": {"pi": list(ppo.policy_layers), "vf": list(ppo.value_layers)},
+            "activation_fn": _ACTIVATION[ppo.activation],
+            "log_std_init": ppo.log_std_init,
+        },
+        seed=config.seed, device="cpu", verbose=0,
+    )
+
+
+def make_training_env(config: TrainConfig) -> VecNormalize:
+    tasks = resolve_tasks(config.tasks)
+    venv = MyoDexVecEnv(assign_tasks(tasks, config.num_envs), config.env, seed=config.seed)
+    return VecNormalize(venv, training=True, norm_obs=config.ppo.normalize_observations, norm_reward=False,
+                        clip_obs=config.ppo.clip_observations, gamma=config.ppo.gamma)
+
+
+def observation_stats(env: VecNormalize) -> ObservationStats:
+    rms = env.obs_rms
+    return ObservationStats(rms.mean.copy(), rms.var.copy(), float(rms.count), env.clip_obs, env.norm_obs)
+
+
+def restore_observation_stats(env: VecNormalize, stats: ObservationStats) -> None:
+    env.obs_rms.mean, env.obs_rms.var, env.obs_rms.count = stats.mean.copy(), stats.var.copy(), stats.count
+
+
+class _TrainingMonitor(BaseCallback):
+    """Per-task metrics of the training episodes to TensorBoard, and the progress bar."""
+
+    def __init__(self, bar, samples_per_iteration: int):
+        super().__init__()
+        self.bar, self.samples_per_iteration = bar, samples_per_iteration
+        self.episodes: dict[str, list[dict[str, Any]]] = defaultdict(list)
+        self.eval_success: float | None = None
+
+    def _on_step(self) -> bool:
+        for info in self.locals["infos"]:
+            metrics = info.get("episode_metrics")
+            if metrics is not None:
+                self.episodes[metrics["task"]].append({**metrics, "physics_failure": info["physics_failure"]})
+        return True
+
+    def _on_rollout_end(self) -> None:
+        everything = [m for ms in self.episodes.values() for m in ms]
+        for task, ms in self.episodes.items():
+            for key in ("success", "object_error", "orientation_error"):
+                self.logger.record(f"train_task/{task}/{key}", float(np.mean([m[key] for m in ms])))
+        if everything:
+            self.logger.record("train/success", float(np.mean([m["success"] for m in everything])))
+            self.logger.record("train/physics_failure_rate", float(np.mean([m["physics_failure"] for m in everything])))
+        if self.bar is not None:
+            rate = self.bar.format_dict.get("rate")
+            postfix = {"samples/s": f"{rate * self.samples_per_iteration:.0f}" if rate else "-"}
+            if everything:
+                postfix["train S"] = f"{np.mean([m['success'] for m in everything]):.3f}"
+            if self.eval_success is not None:
+                postfix["eval S"] = f"{self.eval_success:.3f}"
+            self.bar.set_postfix(postfix, refresh=False)
+            self.bar.update(1)
+        self.episodes.clear()
+
+
+def _due(iteration: int, every: int) -> bool:
+    return every > 0 and iteration % every == 0
+
+
+def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> TrainResult:
+    """Train (or resume) the run in ``run_dir`` up to ``config.iterations``."""
+    run = RunDirectory(run_dir)
+    run.prepare(config.to_dict())
+    tasks = resolve_tasks(config.tasks)
+    env = make_training_env(config)
+    spi = config.ppo.samples_per_iteration
+    latest = run.latest_checkpoint()
+    if latest is not None:
+        model, stats, header = read_checkpoint(latest, env=env)
+        restore_observation_stats(env, stats)
+        model.set_random_seed(config.seed + int(header["iteration"]))
+        iteration, wall_before = int(header["iteration"]), float(header["wall_time_s"])
+        run.truncate_metrics(iteration)
+    else:
+        model = build_model(env, config)
+        if config.init_from:
+            prior = TrainedPolicy.load(config.init_from)
+            model.policy.load_state_dict(prior.model.policy.state_dict())
+            restore_observation_stats(env, prior.stats)
+        iteration, wall_before = 0, 0.0
+        run.truncate_metrics(-1)
+    model.set_logger(configure(str(run.tensorboard_dir), ["tensorboard"]))
+    started = time.perf_counter()
+
+    def wall() -> float:
+        return wall_before + time.perf_counter() - started
+
+    def evaluate_now() -> list[dict[str, Any]]:
+        policy = TrainedPolicy(model, observation_stats(env), {"config": config.to_dict()})
+        rows = evaluate(policy, tasks, episodes=config.eval_episodes, seed=config.seed + EVAL_SEED_OFFSET,
+                        env_config=config.env)
+        for row in rows:
+            row.update(iteration=iteration, samples=iteration * spi, wall_time_s=round(wall(), 2))
+        run.append_metrics(rows)
+        for mode in ("deterministic", "stochastic"):
+            mode_rows = [r for r in rows if r["mode"] == mode]
+            for r in mode_rows:
+                for key in ("success", "object_error", "orientation_error"):
+                    model.logger.record(f"eval_{mode}/{r['task']}/{key}", r[key])
+            model.logger.record(f"eval_{mode}/success", float(np.mean([r["success"] for r in mode_rows])))
+            model.logger.record(f"eval_{mode}/solved", int(sum(r["solved"] for r in mode_rows)))
+        model.logger.dump(step=iteration * spi)
+        return rows
+
+    def checkpoint_now() -> None:
+        header = {"iteration": iteration, "samples": iteration * spi, "wall_time_s": round(wall(), 2),
+                  "config": config.to_dict()}
+        save_checkpoint(run.checkpoint_path(iteration), model, observation_stats(env), header)
+        run.mark_latest(iteration, config.keep_checkpoints, config.checkpoint_at)
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=config.iterations, initial=min(iteration, config.iterations), unit="it",
+                   desc=f"train {config.tasks}", file=sys.stderr, dynamic_ncols=True)
+    monitor = _TrainingMonitor(bar, spi)
+    final_rows: list[dict[str, Any]] = []
+    if latest is None and config.eval_every > 0:
+        final_rows = evaluate_now()
+    while iteration < config.iterations:
+        events = [config.iterations] + [iteration + e - iteration % e for e in (config.eval_every, config.checkpoint_every) if e > 0]
+        events += [m for m in config.checkpoint_at if m > iteration]
+        chunk = min(events) - iteration
+        model.learn(total_timesteps=chunk * spi, reset_num_timesteps=False, callback=monitor, progress_bar=False)
+        iteration = model.num_timesteps // spi
+        is_last = iteration >= config.iterations
+        if _due(iteration, config.eval_every) or is_last:
+            final_rows = evaluate_now()
+            monitor.eval_success = float(np.mean([r["success"] for r in final_rows if r["mode"] == "deterministic"]))
+            if bar is not None:
+                bar.write(_summary(iteration, spi, final_rows))
+        if _due(iteration, config.checkpoint_every) or iteration in config.checkpoint_at or is_last:
+            checkpoint_now()
+    if bar is not None:
+        bar.close()
+    env.close()
+    return TrainResult(run.path, iteration, wall(), final_rows)
+
+
+def _summary(iteration: int, spi: int, rows: list[dict[str, Any]]) -> str:
+    parts = [f"iter {iteration} ({iteration * spi:,} samples)"]
+    for mode in ("deterministic", "stochastic"):
+        mode_rows = [r for r in rows if r["mode"] == mode]
+        parts.append(f"{mode[:5]} S {np.mean([r['success'] for r in mode_rows]):.3f} "
+                     f"E {np.mean([r['object_error'] for r in mode_rows]) * 100:.1f} cm "
+                     f"solved {sum(r['solved'] for r in mode_rows)}/{len(mode_rows)}")
+    return " | ".join(parts)

@@ -1,0 +1,225 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+
+import numpy as np
+import pytest
+
+from myodex.env import EnvConfig, TrackingBatch
+from myodex.rl import CheckpointError, ConfigMismatchError, PPOConfig, RunDirectory, TrainConfig, TrainedPolicy, evaluate, train
+from myodex.rl.config import apply_overrides, config_differences
+from myodex.rl.run_dir import METRIC_COLUMNS
+from myodex.tasks import get_task, resolve_tasks
+
+TASKS = "mouse-lift,cylindersmall-lift"
+TINY_PPO = PPOConfig(samples_per_iteration=64, batch_size=32, n_epochs=2)
+
+
+def _tiny(iterations=2, **overrides):
+    options = dict(tasks=TASKS, iterations=iterations, num_envs=4, eval_every=1, eval_episodes=1, checkpoint_every=1,
+                   ppo=TINY_PPO)
+    options.update(overrides)
+    return TrainConfig(**options)
+
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("run")
+    train(_tiny(), run_dir, progress=False)
+    return run_dir
+
+
+# ---------------------------------------------------------------------------- configuration
+def test_paper_defaults():
+    ppo = PPOConfig()
+    assert (ppo.samples_per_iteration, ppo.gamma, ppo.gae_lambda, ppo.vf_coef, ppo.ent_coef, ppo.clip_range,
+            ppo.batch_size, ppo.n_epochs, ppo.policy_layers, ppo.value_layers) == (
+        4096, 0.95, 0.95, 0.5, 0.001, 0.2, 256, 5, (256, 128), (256, 128))
+    assert TrainConfig(tasks="myodex14").n_steps == 128
+
+
+def test_overrides_are_typed_and_bad_keys_are_named():
+    ppo = apply_overrides(PPOConfig(), ["learning_rate=3e-4", "policy_layers=64,32", "normalize_observations=false"])
+    assert ppo.learning_rate == 3e-4 and ppo.policy_layers == (64, 32) and ppo.normalize_observations is False
+    with pytest.raises(ValueError, match="learning_rate"):
+        apply_overrides(PPOConfig(), ["learnig_rate=1"])
+    with pytest.raises(ValueError, match="expects int"):
+        apply_overrides(PPOConfig(), ["batch_size=big"])
+
+
+def test_num_envs_must_divide_the_iteration():
+    with pytest.raises(ValueError, match="--num-envs"):
+        TrainConfig(tasks="mouse-lift", num_envs=30)
+
+
+def test_config_round_trip_and_differences():
+    config = _tiny(env=EnvConfig(target_lookahead=(0, 2)))
+    data = config.to_dict()
+    assert TrainConfig.from_dict(json.loads(json.dumps(data))) == config
+    assert data["task_names"] == ["mouse-lift", "cylindersmall-lift"] and "myodex_version" in data
+    changed = _tiny(iterations=9, seed=3, ppo=PPOConfig(samples_per_iteration=64, batch_size=16, n_epochs=2)).to_dict()
+    assert config_differences(_tiny().to_dict(), changed) == ["ppo.batch_size", "seed"]  # iterations may grow
+
+
+# ---------------------------------------------------------------------------- the run directory
+def test_run_directory_contract(trained_run):
+    run = RunDirectory(trained_run)
+    config = json.loads(run.config_path.read_text())
+    assert config["seed"] == 0 and config["myodex_version"] and config["task_names"] == TASKS.split(",")
+    rows = run.read_metrics()
+    keys = [(r["iteration"], r["task"], r["mode"]) for r in rows]
+    assert keys == [(it, task, mode) for it in (0, 1, 2) for mode in ("deterministic", "stochastic") for task in TASKS.split(",")]
+    assert list(rows[0]) == list(METRIC_COLUMNS)
+    assert all(r["samples"] == 64 * r["iteration"] for r in rows)
+    assert sorted(run.checkpoints()) == [1, 2]
+    assert run.latest_checkpoint() == run.checkpoint_path(2)
+    assert any(p.name.startswith("events.out.tfevents") for p in run.tensorboard_dir.rglob("*"))
+
+
+def test_resume_continues_without_losing_or_duplicating_rows(tmp_path):
+    train(_tiny(iterations=2, checkpoint_every=2), tmp_path, progress=False)
+    run = RunDirectory(tmp_path)
+    # What a kill between the metrics append and the checkpoint of iteration 3 leaves behind:
+    run.append_metrics([{**r, "iteration": 3, "samples": 192} for r in run.read_metrics()[-4:]])
+    with open(run.metrics_path, "a") as handle:
+        handle.write("3,192,mouse-lift,determ")  # a row cut mid-write
+    result = train(_tiny(iterations=4, checkpoint_every=2), tmp_path, progress=False)
+    assert result.iteration == 4
+    keys = [(r["iteration"], r["task"], r["mode"]) for r in run.read_metrics()]
+    assert len(keys) == len(set(keys)) == 5 * 4
+    assert sorted({k[0] for k in keys}) == [0, 1, 2, 3, 4]
+    policy = TrainedPolicy.load(tmp_path)
+    assert policy.iteration == 4 and policy.model.num_timesteps == 4 * 64
+
+
+def test_resume_with_another_config_names_the_keys(trained_run):
+    with pytest.raises(ConfigMismatchError, match=r"seed: run has 0, now 5.*ppo.ent_coef|ppo.ent_coef.*seed"):
+        train(_tiny(seed=5, ppo=PPOConfig(samples_per_iteration=64, batch_size=32, n_epochs=2, ent_coef=0.01)),
+              trained_run, progress=False)
+
+
+def test_kill_9_loses_at_most_the_work_since_the_last_checkpoint(tmp_path):
+    command = [sys.executable, "-m", "myodex", "train", "--tasks", "mouse-lift", "--iterations", "40", "--num-envs", "4",
+               "--run-dir", str(tmp_path), "--eval-every", "1", "--eval-episodes", "1", "--checkpoint-every", "1",
+               "--ppo", "samples_per_iteration=32", "--ppo", "batch_size=32", "--ppo", "n_epochs=1", "--no-progress"]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    run = RunDirectory(tmp_path)
+    deadline = time.time() + 60
+    while time.time() < deadline and len(run.checkpoints()) < 2:
+        time.sleep(0.05)
+    time.sleep(0.3)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    assert len(run.checkpoints()) >= 1, process.stderr.read().decode()
+    resumed = subprocess.run(command[:7] + ["6"] + command[8:], capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    keys = [(r["iteration"], r["task"], r["mode"]) for r in run.read_metrics()]
+    assert len(keys) == len(set(keys))
+    assert sorted({k[0] for k in keys}) == list(range(7))
+    assert TrainedPolicy.load(tmp_path).iteration == 6
+
+
+# ---------------------------------------------------------------------------- checkpoints
+def test_corrupt_checkpoints_name_the_file(tmp_path, trained_run):
+    garbage = tmp_path / "iter_7.zip"
+    garbage.write_bytes(b"not a zip at all")
+    with pytest.raises(CheckpointError, match="iter_7.zip.*corrupt"):
+        TrainedPolicy.load(garbage)
+    good = RunDirectory(trained_run).checkpoint_path(2).read_bytes()
+    truncated = tmp_path / "iter_8.zip"
+    truncated.write_bytes(good[: len(good) // 2])
+    with pytest.raises(CheckpointError, match="iter_8.zip"):
+        TrainedPolicy.load(truncated)
+    foreign = tmp_path / "iter_9.zip"
+    with zipfile.ZipFile(foreign, "w") as zf:
+        zf.writestr("something.txt", "hello")
+    with pytest.raises(CheckpointError, match="iter_9.zip: not a myodex checkpoint"):
+        TrainedPolicy.load(foreign)
+    with pytest.raises(CheckpointError, match="no checkpoint yet"):
+        TrainedPolicy.load(tmp_path)
+
+
+def test_checkpoint_holds_policy_optimizer_and_normalisation(trained_run):
+    policy = TrainedPolicy.load(trained_run)
+    assert policy.stats.enabled and policy.stats.count > 64 * 2
+    assert policy.model.policy.optimizer.state_dict()["state"], "optimizer state must be saved"
+    assert policy.train_config == _tiny()
+
+
+def test_incompatible_env_is_a_clear_error(trained_run):
+    policy = TrainedPolicy.load(trained_run)
+    with pytest.raises(ValueError, match="observes 110 floats"):
+        evaluate(policy, resolve_tasks("mouse-lift"), episodes=1, env_config=EnvConfig(target_lookahead=(0,)))
+
+
+def test_initial_policy_mean_is_the_pregrasp_hold(tmp_path):
+    from myodex.rl.training import build_model, make_training_env
+
+    model = build_model(make_training_env(_tiny()), _tiny())
+    assert np.all(model.policy.action_net.bias.detach().numpy() == 0.0)
+    assert np.exp(model.policy.log_std.detach().numpy()) == pytest.approx(np.full(45, np.exp(-1.6)), rel=1e-6)
+
+
+# ---------------------------------------------------------------------------- evaluation
+def test_evaluation_is_reproducible_and_modes_differ(trained_run):
+    policy = TrainedPolicy.load(trained_run)
+    tasks = resolve_tasks(TASKS)
+    first = evaluate(policy, tasks, episodes=2, seed=3)
+    assert [(r["task"], r["mode"]) for r in first] == [(t, m) for m in ("deterministic", "stochastic") for t in TASKS.split(",")]
+    assert first == evaluate(policy, tasks, episodes=2, seed=3)
+    det = [r for r in first if r["mode"] == "deterministic"]
+    assert det == evaluate(policy, tasks, episodes=2, seed=3, modes=("deterministic",))
+    assert first[0]["return"] != first[2]["return"]
+
+
+def test_deterministic_action_is_the_normalised_policy_mean(trained_run):
+    policy = TrainedPolicy.load(trained_run)
+    batch = TrackingBatch([get_task("mouse-lift")], policy.train_config.env)
+    observation = batch.observe()
+    expected, _ = policy.model.predict(policy.stats.normalize(observation), deterministic=True)
+    np.testing.assert_allclose(policy.act(observation, True, np.random.default_rng(0)), expected, atol=1e-6)
+
+
+def test_object_position_noise_moves_every_derived_feature_and_nothing_else():
+    task = get_task("mouse-lift")
+    clean, noisy = TrackingBatch([task], seed=0), TrackingBatch([task], EnvConfig(object_position_noise=0.05), seed=0)
+    actions = np.random.default_rng(0).uniform(-1, 1, (1, 45))
+    a, b = clean.step(actions), noisy.step(actions)
+    s = clean.layout.slices
+    shift = b.observation[0, s["object_pos"]] - a.observation[0, s["object_pos"]]
+    assert 0.01 < np.linalg.norm(shift) < 0.5
+    np.testing.assert_allclose(b.observation[0, s["hand_to_object"]] - a.observation[0, s["hand_to_object"]], shift, atol=1e-5)
+    np.testing.assert_allclose(b.observation[0, s["target_pos_error_5"]] - a.observation[0, s["target_pos_error_5"]], -shift, atol=1e-5)
+    np.testing.assert_allclose(b.observation[0, s["hand_qpos"]], a.observation[0, s["hand_qpos"]])
+    assert a.reward[0] == b.reward[0]
+
+
+# ---------------------------------------------------------------------------- CLI
+def test_cli_eval_json_plot_and_render(trained_run, tmp_path, capsys):
+    from myodex.cli import main
+
+    assert main(["eval", str(trained_run), "--tasks", "mouse-lift", "--episodes", "1", "--json", "--obs-noise-mm", "10"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert len(rows) == 1 and {"task", "success", "object_error", "orientation_error", "solved"} <= set(rows[0])
+    assert main(["plot", str(trained_run), "--out", str(tmp_path / "curves.png")]) == 0
+    assert (tmp_path / "curves.png").stat().st_size > 10_000 and "curves.png" in capsys.readouterr().out
+    video = tmp_path / "rollout.mp4"
+    assert main(["render", str(trained_run), "--task", "cylindersmall-lift", "--out", str(video), "--json"]) == 0
+    metrics = json.loads(capsys.readouterr().out)
+    assert video.stat().st_size > 10_000 and metrics["video"] == str(video)
+    assert main(["eval", str(tmp_path / "missing.zip")]) == 2
+    assert "missing.zip: no such checkpoint" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_single_task_training_improves_the_return(tmp_path):
+    """About 25 minutes on 2 cores: 60 paper-size iterations on one lift task."""
+    config = TrainConfig(tasks="mouse-lift", iterations=60, eval_every=60, checkpoint_every=60,
+                         ppo=PPOConfig(learning_rate=1e-4))
+    train(config, tmp_path, progress=False)
+    rows = [r for r in RunDirectory(tmp_path).read_metrics() if r["mode"] == "deterministic"]
+    assert rows[-1]["return"] > rows[0]["return"]
