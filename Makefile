@@ -20,15 +20,20 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e ".[dev]"
 	touch $(STAMP)
 
+# A small-budget training run end to end: train (resumable), evaluate, plot, render.
+DEMO_RUN ?= runs/demo
 demo: $(STAMP) system-deps
-	$(VENV)/bin/myodex bench env --tasks myodex14 --num-envs 28 --seconds 10
-	$(VENV)/bin/myodex play airplane-fly1 --kinematic --video out/airplane-fly1_reference.mp4
+	$(VENV)/bin/myodex train --tasks duck-lift --iterations 3 --run-dir $(DEMO_RUN) --eval-every 1 --eval-episodes 2
+	$(VENV)/bin/myodex eval $(DEMO_RUN) --episodes 5
+	$(VENV)/bin/myodex plot $(DEMO_RUN) --out out/demo_curves.png
+	$(VENV)/bin/myodex render $(DEMO_RUN) --task duck-lift --out out/demo_duck-lift.mp4
 
 test: $(STAMP) system-deps
 	$(PY) -m pytest -q
 
 bench: $(STAMP)
 	$(PY) benchmarks/env_throughput.py
+	$(PY) benchmarks/train_throughput.py
 
 clean:
 	rm -rf $(VENV) out

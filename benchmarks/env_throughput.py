@@ -10,8 +10,6 @@ shared, noisy machine); TrackEnv, the paper's stack, is measured right after in 
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
 import json
 import platform
 import time
@@ -19,33 +17,23 @@ from pathlib import Path
 
 import numpy as np
 
-from myodex.bench import measure_env_throughput
+from myodex.bench import TRACK_ENV_IDS, make_track_env, measure_env_throughput
 from myodex.tasks import resolve_tasks
-
-# myosuite ids of the myodex14 tasks (as registered in myosuite.envs.myo.myodm)
-_TRACK_ENV_IDS = {
-    "airplane-fly1": "MyoHandAirplaneFly-v0", "stamp-stamp1": "MyoHandStampStamp-v0",
-    "mouse-lift": "MyoHandMouseLift-v0", "cup-drink1": "MyoHandCupDrink-v0",
-}
 
 
 def measure_track_env(task: str, seconds: float, seed: int = 0) -> float:
     """env-steps/s of one myosuite TrackEnv with random actions (resetting when done)."""
-    with contextlib.redirect_stdout(io.StringIO()):
-        import myosuite  # noqa: F401
-        from myosuite.utils import gym
-
-        env = gym.make(_TRACK_ENV_IDS[task])
-        env.reset(seed=seed)
-        rng = np.random.default_rng(seed)
-        steps, start = 0, time.perf_counter()
-        while time.perf_counter() - start < seconds:
-            _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, env.action_space.shape))
-            steps += 1
-            if terminated or truncated:
-                env.reset()
-        elapsed = time.perf_counter() - start
-        env.close()
+    env = make_track_env(task)
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, env.action_space.shape))
+        steps += 1
+        if terminated or truncated:
+            env.reset()
+    elapsed = time.perf_counter() - start
+    env.close()
     return steps / elapsed
 
 
@@ -54,7 +42,7 @@ def main() -> None:
     parser.add_argument("--tasks", default="myodex14")
     parser.add_argument("--num-envs", type=int, default=28)
     parser.add_argument("--seconds", type=float, default=20.0)
-    parser.add_argument("--track-env-task", default="airplane-fly1", choices=sorted(_TRACK_ENV_IDS))
+    parser.add_argument("--track-env-task", default="airplane-fly1", choices=sorted(TRACK_ENV_IDS))
     parser.add_argument("--out", default="docs/results/env_throughput.json")
     args = parser.parse_args()
 

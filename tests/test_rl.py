@@ -171,8 +171,9 @@ def test_evaluation_is_reproducible_and_modes_differ(trained_run):
     first = evaluate(policy, tasks, episodes=2, seed=3)
     assert [(r["task"], r["mode"]) for r in first] == [(t, m) for m in ("deterministic", "stochastic") for t in TASKS.split(",")]
     assert first == evaluate(policy, tasks, episodes=2, seed=3)
-    det = [r for r in first if r["mode"] == "deterministic"]
-    assert det == evaluate(policy, tasks, episodes=2, seed=3, modes=("deterministic",))
+    alone = evaluate(policy, tasks, episodes=2, seed=3, modes=("deterministic",))
+    for in_batch, single in zip(first, alone):  # torch's float32 matmul rounds by batch size: ~1e-9 here
+        assert single == {k: pytest.approx(v, rel=1e-5) if isinstance(v, float) else v for k, v in in_batch.items()}
     assert first[0]["return"] != first[2]["return"]
 
 
@@ -223,3 +224,13 @@ def test_single_task_training_improves_the_return(tmp_path):
     train(config, tmp_path, progress=False)
     rows = [r for r in RunDirectory(tmp_path).read_metrics() if r["mode"] == "deterministic"]
     assert rows[-1]["return"] > rows[0]["return"]
+
+
+def test_deterministic_episodes_repeat_exactly_so_they_run_once(trained_run):
+    policy = TrainedPolicy.load(trained_run)
+    tasks = resolve_tasks("mouse-lift")
+    rows = evaluate(policy, tasks, episodes=3, seed=1)
+    assert [r["episodes"] for r in rows] == [1, 3]
+    noisy = EnvConfig(init_qpos_noise=0.01)
+    rows = evaluate(policy, tasks, episodes=3, seed=1, env_config=noisy, modes=("deterministic",))
+    assert rows[0]["episodes"] == 3

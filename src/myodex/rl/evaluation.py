@@ -28,7 +28,11 @@ def evaluate(
 ) -> list[dict[str, Any]]:
     """One row per task and mode: mean S, E, O, return, length over ``episodes``; ``solved`` when the
     mean success reaches the env's ``solved_success`` (0.8). The env configuration defaults to the
-    one the policy was trained with, so the observation layout always matches."""
+    one the policy was trained with, so the observation layout always matches.
+
+    The simulation is deterministic, so without reset or observation noise every deterministic
+    episode of a task is the same episode: that mode then runs once (its row says ``episodes: 1``).
+    """
     unknown = set(modes) - set(MODES)
     if unknown or not modes:
         raise ValueError(f"modes must be a non-empty subset of {MODES}, got {list(modes)}")
@@ -36,7 +40,9 @@ def evaluate(
         raise ValueError("episodes must be >= 1")
     config = env_config or policy.train_config.env
     config = dataclasses.replace(config, object_position_noise=object_position_noise_mm / 1000.0)
-    slots = [(mode, task) for mode in modes for task in tasks for _ in range(episodes)]
+    noiseless = config.init_qpos_noise == 0 and config.object_position_noise == 0
+    repeats = {mode: 1 if mode == "deterministic" and noiseless else episodes for mode in modes}
+    slots = [(mode, task) for mode in modes for task in tasks for _ in range(repeats[mode])]
     batch = TrackingBatch([task for _, task in slots], config, seed=seed)
     if batch.layout.size != policy.model.observation_space.shape[0]:
         raise ValueError(f"{policy.path}: policy observes {policy.model.observation_space.shape[0]} floats, "

@@ -180,6 +180,8 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
     final_rows: list[dict[str, Any]] = []
     if latest is None and config.eval_every > 0:
         final_rows = evaluate_now()
+        if bar is not None:
+            bar.write(_summary(iteration, spi, final_rows))
     while iteration < config.iterations:
         events = [config.iterations] + [iteration + e - iteration % e for e in (config.eval_every, config.checkpoint_every) if e > 0]
         events += [m for m in config.checkpoint_at if m > iteration]
@@ -197,6 +199,9 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
     if bar is not None:
         bar.close()
     env.close()
+    if not final_rows:  # nothing left to train: report the run's last evaluation
+        rows = run.read_metrics()
+        final_rows = [r for r in rows if r["iteration"] == rows[-1]["iteration"]] if rows else []
     return TrainResult(run.path, iteration, wall(), final_rows)
 
 
