@@ -6,6 +6,7 @@ import argparse
 import json
 import signal
 import sys
+from pathlib import Path
 from typing import Sequence
 
 
@@ -94,7 +95,7 @@ def _single_task(name: str):
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from myodex.env import EnvConfig
-    from myodex.rl import PPOConfig, TrainConfig, train
+    from myodex.rl import PPOConfig, TrainConfig
     from myodex.rl.config import apply_overrides
 
     config = TrainConfig(
@@ -103,12 +104,51 @@ def _cmd_train(args: argparse.Namespace) -> int:
         checkpoint_at=tuple(args.checkpoint_at), env=apply_overrides(EnvConfig(), args.env),
         ppo=apply_overrides(PPOConfig(), args.ppo),
     )
+    return _run_training(config, args)
+
+
+def _run_training(config, args: argparse.Namespace) -> int:
+    from myodex.rl import train
+
     result = train(config, args.run_dir, progress=not args.no_progress)
     det = [r for r in result.final_metrics if r["mode"] == "deterministic"]
     print(f"run {result.run_dir}: {result.iteration} iterations "
           f"({result.iteration * config.ppo.samples_per_iteration:,} samples), {result.wall_time_s:.0f} s of training")
     if det:
         _print_metric_table(det)
+    return 0
+
+
+def _cmd_finetune(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from myodex.rl import TrainConfig, TrainedPolicy
+    from myodex.rl.config import apply_overrides
+
+    from myodex.rl.run_dir import resolve_checkpoint
+
+    prior_path = resolve_checkpoint(args.prior)  # pinned: a prior run that goes on must not change it
+    prior = TrainedPolicy.load(prior_path).train_config  # same network, env layout and PPO settings
+    config = TrainConfig(
+        tasks=_single_task(args.task).name, iterations=args.iterations, num_envs=args.num_envs, seed=args.seed,
+        eval_every=args.eval_every, eval_episodes=args.eval_episodes, checkpoint_every=args.checkpoint_every,
+        checkpoint_at=tuple(args.checkpoint_at), init_from=str(prior_path), reset_log_std=args.reset_log_std,
+        env=apply_overrides(dataclasses.replace(prior.env, num_threads=None), args.env),
+        ppo=apply_overrides(prior.ppo, args.ppo),
+    )
+    return _run_training(config, args)
+
+
+def _cmd_distill(args: argparse.Namespace) -> int:
+    from myodex.rl.distill import DistillConfig, distill
+
+    config = DistillConfig(experts=tuple(args.experts), samples_per_expert=args.samples_per_expert,
+                           epochs=args.epochs, batch_size=args.batch_size, learning_rate=args.learning_rate,
+                           seed=args.seed, eval_episodes=args.eval_episodes)
+    result = distill(config, args.run_dir, progress=not args.no_progress)
+    print(f"student {result.checkpoint}: {result.samples:,} samples from {len(config.experts)} experts, "
+          f"final behaviour-cloning loss {result.final_loss:.5f}")
+    _print_metric_table([r for r in result.final_metrics if r["mode"] == "deterministic"])
     return 0
 
 
@@ -134,6 +174,10 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     mode = "stochastic" if args.stochastic else "deterministic"
     rows = evaluate(policy, tasks, episodes=args.episodes, modes=(mode,), object_position_noise_mm=args.obs_noise_mm,
                     seed=args.seed)
+    if args.out:
+        from myodex.rl.checkpoint import write_atomic
+
+        write_atomic(Path(args.out), json.dumps(rows, indent=1).encode())
     if args.json:
         print(json.dumps(rows, indent=1))
     else:
@@ -197,18 +241,28 @@ def build_parser() -> argparse.ArgumentParser:
 
     train = sub.add_parser("train", help="PPO: a single-task expert or the multi-task agent (resumes a run)")
     train.add_argument("--tasks", required=True, help="task, set (e.g. myodex14) or comma list")
-    train.add_argument("--iterations", type=int, default=12_500, help="PPO iterations of 4096 samples (paper: 12500)")
-    train.add_argument("--run-dir", required=True, help="run directory; the same command again resumes it")
-    train.add_argument("--seed", type=int, default=0)
-    train.add_argument("--num-envs", type=int, default=32, help="parallel environments (divides 4096)")
-    train.add_argument("--eval-every", type=int, default=50, help="iterations between evaluations (0: only at the end)")
-    train.add_argument("--eval-episodes", type=int, default=5, help="episodes per task and mode")
-    train.add_argument("--checkpoint-every", type=int, default=50, help="iterations between resumable checkpoints")
-    train.add_argument("--checkpoint-at", type=_int_list, default=(), help="iterations whose checkpoints are kept, e.g. 2500,7500,12500")
-    train.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override (repeatable)")
-    train.add_argument("--ppo", action="append", default=[], metavar="KEY=VALUE", help="PPOConfig override (repeatable)")
-    train.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _training_options(train)
     train.set_defaults(func=_cmd_train)
+
+    finetune = sub.add_parser("finetune", help="single-task PPO starting from a prior (policy, value, normalisation)")
+    finetune.add_argument("--prior", required=True, help="checkpoint, or a run directory for its latest")
+    finetune.add_argument("--task", required=True)
+    finetune.add_argument("--reset-log-std", action="store_true",
+                          help="restart exploration at ppo.log_std_init (default: keep the prior's)")
+    _training_options(finetune)
+    finetune.set_defaults(func=_cmd_finetune)
+
+    distill = sub.add_parser("distill", help="behaviour-cloned student of expert runs (paper appendix)")
+    distill.add_argument("--experts", nargs="+", required=True, help="expert run directories (or checkpoints)")
+    distill.add_argument("--run-dir", required=True)
+    distill.add_argument("--samples-per-expert", type=int, default=1_000_000)
+    distill.add_argument("--epochs", type=int, default=10)
+    distill.add_argument("--batch-size", type=int, default=256)
+    distill.add_argument("--learning-rate", type=float, default=0.25, help="Adadelta learning rate")
+    distill.add_argument("--eval-episodes", type=int, default=5)
+    distill.add_argument("--seed", type=int, default=0)
+    distill.add_argument("--no-progress", action="store_true")
+    distill.set_defaults(func=_cmd_distill)
 
     evaluate = sub.add_parser("eval", help="the paper's metrics of a checkpoint, per task (zero-shot works alike)")
     evaluate.add_argument("checkpoint", help="iter_<N>.zip, or a run directory for its latest checkpoint")
@@ -220,6 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--obs-noise-mm", type=float, default=0.0, help="Gaussian noise (std) on the observed object position")
     evaluate.add_argument("--seed", type=int, default=0)
     evaluate.add_argument("--json", action="store_true")
+    evaluate.add_argument("--out", help="also write the JSON rows to this file")
     evaluate.set_defaults(func=_cmd_eval)
 
     render = sub.add_parser("render", help="offscreen video of a policy rollout, target drawn as a ghost")
@@ -237,6 +292,20 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--mode", choices=("deterministic", "stochastic"), default="deterministic")
     plot.set_defaults(func=_cmd_plot)
     return parser
+
+
+def _training_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--iterations", type=int, default=12_500, help="PPO iterations of 4096 samples (paper: 12500)")
+    parser.add_argument("--run-dir", required=True, help="run directory; the same command again resumes it")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--num-envs", type=int, default=32, help="parallel environments (divides 4096)")
+    parser.add_argument("--eval-every", type=int, default=50, help="iterations between evaluations (0: only at the end)")
+    parser.add_argument("--eval-episodes", type=int, default=5, help="episodes per task and mode")
+    parser.add_argument("--checkpoint-every", type=int, default=50, help="iterations between resumable checkpoints")
+    parser.add_argument("--checkpoint-at", type=_int_list, default=(), help="iterations whose checkpoints are kept, e.g. 2500,7500,12500")
+    parser.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override (repeatable)")
+    parser.add_argument("--ppo", action="append", default=[], metavar="KEY=VALUE", help="PPOConfig override (repeatable)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _int_list(text: str) -> tuple[int, ...]:

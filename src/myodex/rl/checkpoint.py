@@ -136,15 +136,18 @@ class TrainedPolicy:
     def iteration(self) -> int:
         return int(self.header["iteration"])
 
-    def act(self, observation: np.ndarray, deterministic: bool | np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Actions for a batch; ``deterministic`` may be one flag or one per row."""
+    def distribution(self, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and standard deviation of the (unsquashed) Gaussian policy for a batch."""
         import torch
 
         obs = torch.as_tensor(self.stats.normalize(observation))
         with torch.no_grad():
             distribution = self.model.policy.get_distribution(obs).distribution
-            mean = distribution.mean.numpy()
-            std = distribution.stddev.numpy()
+            return distribution.mean.numpy(), distribution.stddev.numpy()
+
+    def act(self, observation: np.ndarray, deterministic: bool | np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Actions for a batch; ``deterministic`` may be one flag or one per row."""
+        mean, std = self.distribution(observation)
         sample = mean + std * rng.standard_normal(mean.shape).astype(np.float32)
         mask = np.broadcast_to(np.asarray(deterministic, dtype=bool), mean.shape[:1])
         return np.clip(np.where(mask[:, None], mean, sample), -1.0, 1.0)

@@ -59,6 +59,7 @@ class TrainConfig:
     keep_checkpoints: int = 2
     checkpoint_at: tuple[int, ...] = ()  # kept forever (e.g. the paper's 2500, 7500, 12500, 37500)
     init_from: str | None = None  # checkpoint to start from (fine-tuning); None: from scratch
+    reset_log_std: bool = False  # fine-tuning: restart exploration at ppo.log_std_init instead of the prior's
     env: EnvConfig = field(default_factory=EnvConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
 

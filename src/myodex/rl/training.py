@@ -115,6 +115,20 @@ class _TrainingMonitor(BaseCallback):
         self.episodes.clear()
 
 
+def initialise_from_prior(model: PPO, env: VecNormalize, config: TrainConfig) -> None:
+    """Fine-tuning: policy, value function and observation statistics from the prior checkpoint
+    (the optimizer starts fresh, as for any new PPO run)."""
+    prior = TrainedPolicy.load(config.init_from)
+    try:
+        model.policy.load_state_dict(prior.model.policy.state_dict())
+    except RuntimeError as error:
+        raise ValueError(f"{prior.path}: its network does not fit this run's ({error})") from None
+    restore_observation_stats(env, prior.stats)
+    if config.reset_log_std:
+        with torch.no_grad():
+            model.policy.log_std.fill_(config.ppo.log_std_init)
+
+
 def _due(iteration: int, every: int) -> bool:
     return every > 0 and iteration % every == 0
 
@@ -136,9 +150,7 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
     else:
         model = build_model(env, config)
         if config.init_from:
-            prior = TrainedPolicy.load(config.init_from)
-            model.policy.load_state_dict(prior.model.policy.state_dict())
-            restore_observation_stats(env, prior.stats)
+            initialise_from_prior(model, env, config)
         iteration, wall_before = 0, 0.0
         run.truncate_metrics(-1)
     model.set_logger(configure(str(run.tensorboard_dir), ["tensorboard"]))
