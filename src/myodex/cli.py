@@ -152,6 +152,60 @@ def _cmd_distill(args: argparse.Namespace) -> int:
     return 0
 
 
+def _experiment_plan(args: argparse.Namespace):
+    from myodex.experiments.runner import read_manifest
+    from myodex.experiments.specs import plan_experiment
+
+    root = Path(args.run_root or f"runs/{args.spec}")
+    scale, tasks = args.scale, args.tasks
+    if scale is None or tasks is None:  # the values this root was started with, else the defaults
+        try:
+            manifest = read_manifest(root)
+            if manifest["spec"] == args.spec:
+                scale = manifest["scale"] if scale is None else scale
+                tasks = ",".join(manifest["tasks"]) if tasks is None else tasks
+        except FileNotFoundError:
+            pass
+    return root, plan_experiment(args.spec, scale, tasks)
+
+
+def _cmd_experiment_run(args: argparse.Namespace) -> int:
+    from myodex.experiments.runner import run_plan
+
+    root, plan = _experiment_plan(args)
+    states = run_plan(plan, root, workers=args.workers, ray_address=args.ray_address)
+    counts = {s: sum(v == s for v in states.values()) for s in ("done", "failed", "blocked")}
+    print(f"{root}: {counts['done']}/{len(states)} done, {counts['failed']} failed, {counts['blocked']} blocked")
+    return 0 if counts["done"] == len(states) else 1
+
+
+def _cmd_experiment_status(args: argparse.Namespace) -> int:
+    from myodex.experiments.runner import plan_status
+
+    root, plan = _experiment_plan(args)
+    states = plan_status(root, plan)
+    if args.json:
+        print(json.dumps(states, indent=1))
+        return 0
+    print(f"{plan.spec} at scale {plan.scale:g} in {root}")
+    for run in plan.runs:
+        print(f"  {states[run.name]:8s} {run.name}")
+    print("  " + ", ".join(f"{s}: {sum(v == s for v in states.values())}" for s in ("done", "running", "failed", "pending")))
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from myodex.experiments.report import write_report
+    from myodex.experiments.specs import SPECS
+
+    root = Path(args.source)
+    if not root.is_dir() and args.source in SPECS:
+        root = Path(f"runs/{args.source}")
+    report = write_report(root, args.out)
+    print(f"wrote {report}")
+    return 0
+
+
 def _print_metric_table(rows: list[dict]) -> None:
     print(f"{'task':26s} {'mode':13s} {'success':>7s} {'obj err (m)':>11s} {'orient (rad)':>12s} {'solved':>6s}")
     for r in rows:
@@ -285,6 +339,27 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--seed", type=int, default=0)
     render.add_argument("--json", action="store_true")
     render.set_defaults(func=_cmd_render)
+
+    experiment = sub.add_parser("experiment", help="the paper's experiments: run a spec, show its status")
+    experiment_sub = experiment.add_subparsers(dest="experiment_command", required=True)
+    for name, func, text in (("run", _cmd_experiment_run, "run every run of a spec not done yet (idempotent)"),
+                             ("status", _cmd_experiment_status, "done / running / failed / pending per run")):
+        command = experiment_sub.add_parser(name, help=text)
+        command.add_argument("spec", help="transfer, multitask, checkpoints, num-tasks, diversity, zero-shot, robustness, smoke")
+        command.add_argument("--run-root", help="directory of the spec's runs (default: runs/SPEC)")
+        command.add_argument("--scale", type=float, help="fraction of the paper's budget (default: the root's, else 0.01; smoke: 1)")
+        command.add_argument("--tasks", help="replace the spec's task list (task, set or comma list)")
+        if name == "run":
+            command.add_argument("--workers", type=int, default=1, help="runs at once (each gets cores / workers threads)")
+            command.add_argument("--ray-address", help="run on Ray: a cluster address, or 'local' to start Ray here")
+        else:
+            command.add_argument("--json", action="store_true")
+        command.set_defaults(func=func)
+
+    report = sub.add_parser("report", help="Markdown report with tables and figures of an experiment run root")
+    report.add_argument("source", help="experiment run root, or a spec name (its default root runs/SPEC)")
+    report.add_argument("--out", required=True)
+    report.set_defaults(func=_cmd_report)
 
     plot = sub.add_parser("plot", help="learning curves of a run: success and object error per task over samples")
     plot.add_argument("run_dir")

@@ -1,0 +1,207 @@
+"""The Markdown report of an experiment run root: the paper's tables with our numbers beside the
+paper's (and the budget used), and PNG figures (fine-tuning curves mean +- std per learner, success
+vs prior checkpoint, success vs observation noise)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from myodex.experiments.runner import plan_status, read_manifest
+from myodex.experiments.specs import PAPER_FINETUNE, PAPER_MILESTONES, SPECS, Comparison, Plan, plan_experiment
+from myodex.rl.run_dir import RunDirectory
+
+SOLVED_AT = 0.8
+
+
+def iterations_to_solve(rows: list[dict[str, Any]], threshold: float = SOLVED_AT, mode: str = "deterministic") -> int | None:
+    """First evaluated iteration whose mean success reaches ``threshold`` (None: never)."""
+    for row in sorted((r for r in rows if r["mode"] == mode), key=lambda r: r["iteration"]):
+        if row["success"] >= threshold:
+            return int(row["iteration"])
+    return None
+
+
+def _curve(root: Path, run: str) -> list[dict[str, Any]]:
+    return sorted((r for r in RunDirectory(root / run).read_metrics() if r["mode"] == "deterministic"),
+                  key=lambda r: r["iteration"])
+
+
+def _mean_std(values: list[float], fmt: str = "{:.2f}") -> str:
+    if not values:
+        return "—"
+    return f"{fmt.format(np.mean(values))} ± {fmt.format(np.std(values))}"
+
+
+def _success_at(curve: list[dict[str, Any]], iteration: int) -> float | None:
+    before = [r for r in curve if r["iteration"] <= iteration]
+    return before[-1]["success"] if before else None
+
+
+def _comparison_section(root: Path, plan: Plan, comparison: Comparison, out: Path, figure_index: int) -> list[str]:
+    import matplotlib.pyplot as plt
+
+    budget = plan.budget["finetune_iterations"]
+    scale = budget / PAPER_FINETUNE
+    milestones = sorted({max(1, round(m * scale)) for m in PAPER_MILESTONES})
+    lines = [f"## {comparison.section}", "",
+             f"Fine-tuning budget: {budget} iterations per task (paper: {PAPER_FINETUNE}); "
+             f"tasks: {len(plan.tasks)}. Success is the deterministic evaluation at the last iteration; "
+             f"iterations to solve: first evaluation with success >= {SOLVED_AT}.", ""]
+    header = "| learner | solved | success | iterations to solve |"
+    if comparison.paper:
+        header += " paper: solved | paper: success | paper: iterations to solve |"
+    lines += [header, "|" + "---|" * (header.count("|") - 1)]
+    curves = {learner: {task: _curve(root, run) for task, run in runs.items()} for learner, runs in comparison.learners.items()}
+    finals: dict[str, list[float]] = {}
+    for learner, by_task in curves.items():
+        done = {t: c for t, c in by_task.items() if c}
+        final = [c[-1]["success"] for c in done.values()]
+        solve = [iterations_to_solve(c) for c in done.values()]
+        solved = [s for s in solve if s is not None]
+        finals[learner] = final
+        row = (f"| {learner} | {len(solved)}/{len(done)} ({100 * len(solved) / max(len(done), 1):.0f}%) | "
+               f"{_mean_std(final)} | {_mean_std(solved, '{:.0f}')} |")
+        if comparison.paper:
+            paper = comparison.paper.get(learner, {})
+            row += f" {paper.get('solved', '—')} | {paper.get('success', '—')} | {paper.get('iterations_to_solve', '—')} |"
+        lines.append(row)
+    lines.append("")
+    # Per-task table (the appendix's): success at the scaled 1k/2k/3k iterations and iterations to 0.8.
+    learners = list(curves)
+    head = "| task | " + " | ".join(f"{l} S@{m}" for l in learners for m in milestones) + " | " + \
+        " | ".join(f"{l} it→0.8" for l in learners) + " |"
+    lines += [f"Per task (S@N: success at iteration N, the paper's {', '.join(f'{m // 1000}k' for m in PAPER_MILESTONES)} scaled):", "",
+              head, "|" + "---|" * (head.count("|") - 1)]
+    for task in plan.tasks:
+        cells = []
+        for learner in learners:
+            curve = curves[learner].get(task, [])
+            cells += ["—" if _success_at(curve, m) is None else f"{_success_at(curve, m):.2f}" for m in milestones]
+        for learner in learners:
+            curve = curves[learner].get(task, [])
+            its = iterations_to_solve(curve) if curve else None
+            cells.append("—" if its is None else str(its))
+        lines.append(f"| {task} | " + " | ".join(cells) + " |")
+    lines.append("")
+    # Figure: mean +- std over tasks of success and object error, per learner.
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for learner, by_task in curves.items():
+        done = [c for c in by_task.values() if c]
+        if not done:
+            continue
+        iterations = sorted(set.intersection(*({r["iteration"] for r in c} for c in done)))
+        for ax, key, scale_y in ((axes[0], "success", 1.0), (axes[1], "object_error", 100.0)):
+            values = np.array([[next(r[key] for r in c if r["iteration"] == it) for it in iterations] for c in done]) * scale_y
+            mean, std = values.mean(axis=0), values.std(axis=0)
+            ax.plot(iterations, mean, label=learner)
+            ax.fill_between(iterations, mean - std, mean + std, alpha=0.2)
+    axes[0].set_ylabel("success")
+    axes[1].set_ylabel("object error (cm)")
+    for ax in axes:
+        ax.set_xlabel("fine-tuning iteration")
+        ax.grid(alpha=0.3)
+    axes[0].legend()
+    fig.suptitle(f"{comparison.section}: mean ± std over {len(plan.tasks)} task(s)")
+    fig.tight_layout()
+    name = f"fig{figure_index}_{comparison.section.replace(' ', '_')}_curves.png"
+    fig.savefig(out / name, dpi=110)
+    plt.close(fig)
+    lines += [f"![{comparison.section} curves]({name})", ""]
+    if comparison.checkpoint_of:
+        fig, ax = plt.subplots(figsize=(5, 3.5))
+        xs = [comparison.checkpoint_of[l] for l in finals]
+        ax.errorbar(xs, [np.mean(v) if v else np.nan for v in finals.values()],
+                    yerr=[np.std(v) if v else 0 for v in finals.values()], marker="o", capsize=3)
+        ax.set_xlabel("prior checkpoint (paper iterations)")
+        ax.set_ylabel("fine-tuned success")
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+        name = f"fig{figure_index}_success_vs_prior_checkpoint.png"
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        lines += [f"![success vs prior checkpoint]({name})", ""]
+    return lines
+
+
+def _evaluation_sections(root: Path, plan: Plan, out: Path) -> list[str]:
+    import matplotlib.pyplot as plt
+
+    lines: list[str] = []
+    results = {}
+    for ev in plan.evaluations:
+        path = root / ev.run / "eval.json"
+        results[ev.run] = json.loads(path.read_text()) if path.exists() else None
+    zero = [ev for ev in plan.evaluations if ev.section == "zero-shot"]
+    if zero:
+        rows = results[zero[0].run]
+        lines += ["## zero-shot", "", "The prior evaluated on tasks it never trained on (paper: success <= 10%, but the hand "
+                  "grasps and lifts the unseen objects).", ""]
+        lines += _eval_table(rows)
+    multi = [ev for ev in plan.evaluations if ev.section == "multi-task"]
+    if multi:
+        lines += ["## multi-task", "", "| task | " + " | ".join(f"{ev.label} success" for ev in multi) + " |",
+                  "|" + "---|" * (len(multi) + 1)]
+        for task in plan.tasks:
+            cells = []
+            for ev in multi:
+                row = next((r for r in results[ev.run] or [] if r["task"] == task), None)
+                cells.append("—" if row is None else f"{row['success']:.2f}")
+            lines.append(f"| {task} | " + " | ".join(cells) + " |")
+        lines.append("")
+    robust = [ev for ev in plan.evaluations if ev.section == "robustness"]
+    if robust:
+        noise = [ev.noise_mm for ev in robust]
+        success = [np.mean([r["success"] for r in results[ev.run]]) if results[ev.run] else np.nan for ev in robust]
+        lines += ["## robustness", "", "| object position noise (mm) | mean success |", "|---|---|"]
+        lines += [f"| {n:g} | {'—' if np.isnan(s) else f'{s:.3f}'} |" for n, s in zip(noise, success)]
+        fig, ax = plt.subplots(figsize=(5, 3.5))
+        ax.plot(noise, success, marker="o")
+        ax.set_xlabel("noise std on observed object position (mm)")
+        ax.set_ylabel("mean success")
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+        fig.savefig(out / "success_vs_noise.png", dpi=110)
+        plt.close(fig)
+        lines += ["", "![success vs noise](success_vs_noise.png)", ""]
+    return lines
+
+
+def _eval_table(rows: list[dict[str, Any]] | None) -> list[str]:
+    if not rows:
+        return ["(not run yet)", ""]
+    lines = ["| task | success | object error (m) | orientation error (rad) | solved |", "|---|---|---|---|---|"]
+    lines += [f"| {r['task']} | {r['success']:.2f} | {r['object_error']:.4f} | {r['orientation_error']:.3f} | {r['solved']} |" for r in rows]
+    lines += [f"| mean | {np.mean([r['success'] for r in rows]):.2f} | {np.mean([r['object_error'] for r in rows]):.4f} | "
+              f"{np.mean([r['orientation_error'] for r in rows]):.3f} | {sum(r['solved'] for r in rows)}/{len(rows)} |", ""]
+    return lines
+
+
+def write_report(root: str | Path, out: str | Path) -> Path:
+    """``root``: an experiment run root (its experiment.json names the spec, scale and tasks)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    root, out = Path(root), Path(out)
+    manifest = read_manifest(root)
+    plan = plan_experiment(manifest["spec"], manifest["scale"], ",".join(manifest["tasks"]))
+    out.mkdir(parents=True, exist_ok=True)
+    states = plan_status(root, plan)
+    missing = [name for name, state in states.items() if state != "done"]
+    lines = [f"# {SPECS[plan.spec].title}", "",
+             f"Run root `{root}`; scale {plan.scale:g} of the paper's budget: {plan.budget['pretrain_iterations']} "
+             f"pre-training and {plan.budget['finetune_iterations']} fine-tuning iterations of "
+             f"{plan.budget['samples_per_iteration']} samples, {plan.budget['samples_per_expert']:,} samples per expert "
+             f"for the student. "
+             f"{len(plan.runs) - len(missing)}/{len(plan.runs)} runs done.", ""]
+    if missing:
+        lines += ["Not done (their cells show —): " + ", ".join(f"{n} ({states[n]})" for n in missing), ""]
+    for k, comparison in enumerate(plan.comparisons, 1):
+        lines += _comparison_section(root, plan, comparison, out, k)
+    lines += _evaluation_sections(root, plan, out)
+    report = out / "report.md"
+    report.write_text("\n".join(lines) + "\n")
+    return report

@@ -1,0 +1,168 @@
+"""Runs a plan's runs in dependency order, each as a ``myodex`` subprocess in its own directory
+under the run root, locally (a pool of ``workers``) or as Ray tasks (``ray_address``: a cluster
+address, or ``"local"`` to start Ray on this machine).
+
+State lives in files, so the runner is idempotent: ``<run>/status.json`` says done, failed or
+running (with the driver's host and pid). Done runs are skipped; failed and interrupted ones are
+run again, and since every myodex command resumes its own run directory, an interrupted training
+continues from its last checkpoint. A failed run is reported with its log; runs that depend on it
+are reported as blocked and everything independent goes on.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+from dataclasses import asdict
+from pathlib import Path
+from typing import Callable
+
+from myodex.experiments.specs import Plan, Run
+from myodex.rl.checkpoint import write_atomic
+
+MANIFEST = "experiment.json"
+STATES = ("done", "running", "failed", "blocked", "pending")
+
+
+def run_status(root: Path, run: Run) -> str:
+    """done / running / failed / pending (never started, or interrupted: its driver is gone)."""
+    path = root / run.name / "status.json"
+    if not path.exists():
+        return "pending"
+    try:
+        status = json.loads(path.read_text())
+    except json.JSONDecodeError:
+        return "pending"
+    if status.get("state") == "running":
+        alive = status.get("host") == socket.gethostname() and _pid_alive(status.get("pid", -1))
+        return "running" if alive else "pending"
+    return status.get("state", "pending")
+
+
+def plan_status(root: Path, plan: Plan) -> dict[str, str]:
+    return {run.name: run_status(root, run) for run in plan.runs}
+
+
+def write_manifest(root: Path, plan: Plan) -> None:
+    root.mkdir(parents=True, exist_ok=True)
+    data = {"spec": plan.spec, "scale": plan.scale, "tasks": plan.tasks, "budget": plan.budget,
+            "runs": [asdict(r) for r in plan.runs]}
+    write_atomic(root / MANIFEST, json.dumps(data, indent=1).encode())
+
+
+def read_manifest(root: Path) -> dict:
+    path = Path(root) / MANIFEST
+    if not path.exists():
+        raise FileNotFoundError(f"{root} is not an experiment run root (no {MANIFEST}); run `myodex experiment run` first")
+    return json.loads(path.read_text())
+
+
+def execute(root: Path, run: Run, threads: int) -> int:
+    """Run one ``myodex`` command in ``root`` (output appended to ``<run>/log.txt``); its exit code."""
+    directory = root / run.name
+    directory.mkdir(parents=True, exist_ok=True)
+    command = [sys.executable, "-m", "myodex", *run.args]
+    if run.args[0] in ("train", "finetune", "distill"):
+        command += ["--run-dir", run.name]
+    env = {**os.environ, "MYODEX_NUM_THREADS": str(threads), "OMP_NUM_THREADS": "1"}
+    with open(directory / "log.txt", "a") as log:
+        log.write(f"\n$ {' '.join(command)}\n")
+        log.flush()
+        return subprocess.run(command, cwd=root, stdout=log, stderr=subprocess.STDOUT, env=env).returncode
+
+
+def _write_status(root: Path, run: Run, state: str, **extra) -> None:
+    (root / run.name).mkdir(parents=True, exist_ok=True)
+    data = {"state": state, "host": socket.gethostname(), "pid": os.getpid(), "time": time.strftime("%Y-%m-%d %H:%M:%S"), **extra}
+    write_atomic(root / run.name / "status.json", json.dumps(data).encode())
+
+
+def run_plan(plan: Plan, root: str | Path, workers: int = 1, ray_address: str | None = None,
+             log: Callable[[str], None] = print) -> dict[str, str]:
+    """Run everything not done yet; returns the final state of every run."""
+    root = Path(root).resolve()
+    write_manifest(root, plan)
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    threads = max(1, cores // workers)
+    launch = _ray_launcher(ray_address, root, threads) if ray_address else (lambda run: execute(root, run, threads))
+    states = plan_status(root, plan)
+    for name, state in states.items():
+        if state == "running":
+            raise RuntimeError(f"{root / name} is being run by another runner (status.json); wait for it or stop it")
+    pending = [r for r in plan.runs if states[r.name] != "done"]
+    log(f"{plan.spec} at scale {plan.scale:g}: {len(plan.runs)} runs, {len(plan.runs) - len(pending)} already done, "
+        f"{workers} worker(s){' on Ray' if ray_address else ''}")
+    running: dict = {}
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        while pending or running:
+            for run in list(pending):
+                if any(states[d] in ("failed", "blocked") for d in run.deps):
+                    states[run.name] = "blocked"
+                    pending.remove(run)
+                    log(f"blocked  {run.name} (a dependency failed)")
+                elif all(states[d] == "done" for d in run.deps) and len(running) < workers:
+                    pending.remove(run)
+                    states[run.name] = "running"
+                    _write_status(root, run, "running")
+                    log(f"start    {run.name}: myodex {' '.join(run.args)}")
+                    running[pool.submit(_timed, launch, run)] = run
+            if not running:
+                break
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in finished:
+                run = running.pop(future)
+                code, seconds = future.result()
+                states[run.name] = "done" if code == 0 else "failed"
+                _write_status(root, run, states[run.name], returncode=code, seconds=round(seconds, 1))
+                if code == 0:
+                    log(f"done     {run.name} ({seconds:.0f} s)")
+                else:
+                    log(f"FAILED   {run.name} (exit {code}); log: {root / run.name / 'log.txt'}\n{_tail(root / run.name / 'log.txt')}")
+    return states
+
+
+def _timed(launch, run: Run) -> tuple[int, float]:
+    start = time.perf_counter()
+    try:
+        code = launch(run)
+    except Exception as error:  # noqa: BLE001 - a launcher failure is that run's failure, not the runner's
+        code = f"launcher error: {error}"
+    return (code if isinstance(code, int) else 1), time.perf_counter() - start
+
+
+def _ray_launcher(address: str, root: Path, threads: int):
+    """Each run is a Ray task (``threads`` CPUs) that runs the same subprocess on whichever node
+    Ray picks; a cluster therefore needs the run root on a shared filesystem."""
+    import ray
+
+    if not ray.is_initialized():
+        if address == "local":
+            ray.init(include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=address, log_to_driver=False)
+    remote = ray.remote(num_cpus=threads)(execute)
+
+    def launch(run: Run) -> int:
+        return ray.get(remote.remote(root, run, threads))
+
+    return launch
+
+
+def _tail(path: Path, lines: int = 15) -> str:
+    try:
+        return "\n".join("    " + line for line in path.read_text().splitlines()[-lines:])
+    except OSError:
+        return "    (no log)"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except (OSError, TypeError):
+        return False
+    return True

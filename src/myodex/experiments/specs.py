@@ -1,0 +1,251 @@
+"""The paper's experiments as run graphs. A spec expands, for a budget ``scale`` (a fraction of the
+paper's iterations and dataset sizes), into named runs (``myodex`` commands, each with its own
+directory under the run root) with dependencies, plus the comparisons the report draws from them.
+
+Run names are stable, so specs that share a run (the MyoDex prior, the experts, the student) reuse it
+when they share a run root.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+from myodex.tasks import UnknownTaskError, resolve_tasks, task_sets
+
+PAPER_PRETRAIN = 12_500  # MyoDex prior (iterations)
+PAPER_FINETUNE = 12_500  # fine-tuning and experts, "convergence assumed at 12.5k"
+PAPER_CHECKPOINTS = (2_500, 7_500, 12_500, 37_500)
+PAPER_SAMPLES_PER_EXPERT = 1_000_000
+PAPER_MILESTONES = (1_000, 2_000, 3_000)  # the appendix table's success columns
+ROBUSTNESS_NOISE_MM = (0, 10, 20, 40, 60, 80, 100)
+
+# The paper's numbers the report prints beside ours.
+PAPER_TRANSFER = {  # table "transfer statistics on unseen (43) tasks", at 12.5k iterations
+    "expert": {"solved": "51% (22/43)", "success": "0.69 ± 0.30", "iterations_to_solve": "5.7k ± 1.5k"},
+    "student": {"solved": "30% (13/43)", "success": "0.54 ± 0.35", "iterations_to_solve": "7.7k ± 1.9k"},
+    "myodex": {"solved": "86% (37/43)", "success": "0.89 ± 0.25", "iterations_to_solve": "1.9k ± 2.1k"},
+}
+PAPER_NUM_TASKS = {  # table "fine-tuning statistics based on different MyoDex priors" (39 tasks)
+    "myodex6": {"solved": "72% (28/39)", "success": "0.78 ± 0.32"},
+    "myodex14": {"solved": "95% (37/39)", "success": "0.92 ± 0.21"},
+    "myodex18": {"solved": "87% (34/39)", "success": "0.91 ± 0.2"},
+}
+PAPER_CHECKPOINT_SOLVED = {2_500: "98% (56/57)", 7_500: "91% (52/57)", 37_500: "61% (35/57)"}
+
+
+@dataclass(frozen=True)
+class Run:
+    name: str  # also its directory under the run root
+    args: tuple[str, ...]  # myodex CLI arguments, paths relative to the run root
+    deps: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Fine-tuning runs of several learners on the same tasks (one report section)."""
+
+    section: str
+    learners: dict[str, dict[str, str]]  # learner label -> task -> run name
+    paper: dict[str, dict[str, str]] = field(default_factory=dict)
+    checkpoint_of: dict[str, int] = field(default_factory=dict)  # learner -> prior iteration (ablation)
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    section: str  # "zero-shot", "multi-task", "robustness"
+    label: str
+    run: str  # eval run whose directory holds eval.json
+    noise_mm: float = 0.0
+
+
+@dataclass
+class Plan:
+    spec: str
+    scale: float
+    tasks: list[str]  # the spec's evaluation / fine-tuning tasks
+    runs: list[Run] = field(default_factory=list)
+    comparisons: list[Comparison] = field(default_factory=list)
+    evaluations: list[Evaluation] = field(default_factory=list)
+    budget: dict[str, int] = field(default_factory=dict)
+
+    def add(self, run: Run) -> str:
+        if run.name not in {r.name for r in self.runs}:
+            self.runs.append(run)
+        return run.name
+
+
+class _Builder:
+    """Shared run constructors, so every spec names and configures shared runs identically."""
+
+    def __init__(self, plan: Plan, common: tuple[str, ...], pretrain: int, finetune: int, samples: int):
+        self.plan, self.common = plan, common
+        self.pretrain, self.finetune, self.samples = pretrain, finetune, samples
+        self.eval_every = str(max(1, finetune // 25))
+
+    def expert(self, task: str) -> str:
+        args = ("train", "--tasks", task, "--iterations", str(self.finetune), "--eval-every", self.eval_every,
+                "--checkpoint-every", self.eval_every, *self.common)
+        return self.plan.add(Run(f"expert-{task}", args))
+
+    def prior(self, task_set: str, iterations: int | None = None, keep: tuple[int, ...] = (), suffix: str = "") -> str:
+        iterations = iterations or self.pretrain
+        args = ("train", "--tasks", task_set, "--iterations", str(iterations),
+                "--eval-every", str(max(1, iterations // 25)), "--checkpoint-every", str(max(1, iterations // 25)), *self.common)
+        if keep:
+            args += ("--checkpoint-at", ",".join(map(str, keep)))
+        return self.plan.add(Run(f"prior-{task_set.replace(',', '+')}{suffix}", args))
+
+    def student(self, task_set: str) -> str:
+        experts = [self.expert(t.name) for t in resolve_tasks(task_set)]
+        args = ("distill", "--experts", *experts, "--samples-per-expert", str(self.samples), "--no-progress")
+        return self.plan.add(Run(f"student-{task_set.replace(',', '+')}", args, tuple(experts)))
+
+    def finetune_from(self, learner: str, source_run: str, task: str, checkpoint: str | None = None) -> str:
+        prior = f"{source_run}/checkpoints/{checkpoint}" if checkpoint else source_run
+        args = ("finetune", "--prior", prior, "--task", task, "--iterations", str(self.finetune),
+                "--eval-every", self.eval_every, "--checkpoint-every", self.eval_every, *self.common)
+        return self.plan.add(Run(f"ft-{learner}-{task}", args, (source_run,)))
+
+    def evaluate(self, section: str, label: str, source_run: str, tasks: str, noise_mm: float = 0.0) -> None:
+        name = f"eval-{source_run}-{section}" + (f"-noise{noise_mm:g}" if section == "robustness" else "")
+        args = ("eval", source_run, "--tasks", tasks, "--obs-noise-mm", f"{noise_mm:g}", "--out", f"{name}/eval.json")
+        self.plan.add(Run(name, args, (source_run,)))
+        self.plan.evaluations.append(Evaluation(section, label, name, noise_mm))
+
+
+def _scaled(paper: int, scale: float) -> int:
+    return max(1, round(paper * scale))
+
+
+def _transfer(b: _Builder, tasks: list[str]) -> None:
+    prior, student = b.prior("myodex14"), b.student("myodex14")
+    b.plan.comparisons.append(Comparison("transfer", {
+        "expert": {t: b.expert(t) for t in tasks},
+        "student": {t: b.finetune_from("student", student, t) for t in tasks},
+        "myodex": {t: b.finetune_from("myodex", prior, t) for t in tasks},
+    }, paper=PAPER_TRANSFER))
+
+
+def _multitask(b: _Builder, tasks: list[str]) -> None:
+    joined = ",".join(tasks)
+    b.evaluate("multi-task", "myodex", b.prior("myodex14"), joined)
+    b.evaluate("multi-task", "student", b.student("myodex14"), joined)
+
+
+def _checkpoints(b: _Builder, tasks: list[str]) -> None:
+    keep = tuple(_scaled(c, b.plan.scale) for c in PAPER_CHECKPOINTS)
+    prior = b.prior("myodex14", iterations=max(keep), keep=keep, suffix="-long")
+    learners, checkpoint_of = {}, {}
+    for paper_iteration, iteration in zip(PAPER_CHECKPOINTS, keep):
+        label = f"prior@{paper_iteration // 100 / 10:g}k"
+        learners[label] = {t: b.finetune_from(f"prior{iteration}", prior, t, f"iter_{iteration}.zip") for t in tasks}
+        checkpoint_of[label] = paper_iteration
+    b.plan.comparisons.append(Comparison("prior checkpoint", learners, checkpoint_of=checkpoint_of,
+                                         paper={k: {"solved": PAPER_CHECKPOINT_SOLVED[v]} for k, v in checkpoint_of.items()
+                                                if v in PAPER_CHECKPOINT_SOLVED}))
+
+
+def _num_tasks(b: _Builder, tasks: list[str]) -> None:
+    learners = {}
+    for task_set in ("myodex6", "myodex14", "myodex18"):
+        prior = b.prior(task_set)
+        learners[task_set] = {t: b.finetune_from(prior.removeprefix("prior-"), prior, t) for t in tasks}
+    b.plan.comparisons.append(Comparison("number of pre-training tasks", learners, paper=PAPER_NUM_TASKS))
+
+
+def _diversity(b: _Builder, tasks: list[str]) -> None:
+    learners = {}
+    for task_set in ("alt-diverse14", "alt-homogeneous14"):
+        prior = b.prior(task_set)
+        learners[task_set] = {t: b.finetune_from(task_set, prior, t) for t in tasks}
+    b.plan.comparisons.append(Comparison("task diversity", learners))
+
+
+def _zero_shot(b: _Builder, tasks: list[str]) -> None:
+    b.evaluate("zero-shot", "myodex", b.prior("myodex14"), ",".join(tasks))
+
+
+def _robustness(b: _Builder, tasks: list[str]) -> None:
+    prior = b.prior("myodex14")
+    for noise in ROBUSTNESS_NOISE_MM:
+        b.evaluate("robustness", "myodex", prior, ",".join(tasks), noise)
+
+
+def _smoke(b: _Builder, tasks: list[str]) -> None:
+    """Two experts, their student, a prior on the same two tasks, all three learners fine-tuned on
+    one unseen task, zero-shot and robustness evaluations: the whole pipeline at a tiny budget."""
+    seen = "cylindersmall-lift,phone-lift"
+    prior, student = b.prior(seen), b.student(seen)
+    b.plan.comparisons.append(Comparison("transfer", {
+        "expert": {t: b.expert(t) for t in tasks},
+        "student": {t: b.finetune_from("student", student, t) for t in tasks},
+        "myodex": {t: b.finetune_from("myodex", prior, t) for t in tasks},
+    }, paper=PAPER_TRANSFER))
+    joined = ",".join(tasks)
+    b.evaluate("zero-shot", "myodex", prior, joined)
+    for noise in (0, 50, 100):
+        b.evaluate("robustness", "myodex", prior, joined, noise)
+
+
+@dataclass(frozen=True)
+class Spec:
+    name: str
+    title: str
+    default_tasks: str
+    build: Callable[[_Builder, list[str]], None]
+    base_scale: float = 1.0  # smoke: budgets are "paper x scale x base_scale"
+    default_scale: float = 0.01
+    common: tuple[str, ...] = ("--no-progress",)  # options of every train / finetune run
+
+
+SMOKE_COMMON = ("--num-envs", "8", "--eval-episodes", "2", "--ppo", "samples_per_iteration=512", "--no-progress")
+
+SPECS: dict[str, Spec] = {s.name: s for s in (
+    Spec("transfer", "1. Transfer on unseen tasks: experts from scratch vs fine-tuned student vs fine-tuned MyoDex",
+         "ood43", _transfer),
+    Spec("multitask", "2. Multi-task comparison on myodex14: MyoDex vs the student", "myodex14", _multitask),
+    Spec("checkpoints", "3. Prior checkpoint ablation: priors at 2.5k, 7.5k, 12.5k, 37.5k iterations", "paper57", _checkpoints),
+    Spec("num-tasks", "4. Number of pre-training tasks: priors on 6, 14, 18 tasks", "heldout39", _num_tasks),
+    Spec("diversity", "5. Task diversity: priors on the diverse vs the homogeneous alternative sets", "diversity-heldout", _diversity),
+    Spec("zero-shot", "6. Zero-shot: the prior on unseen tasks without training", "ood43", _zero_shot),
+    Spec("robustness", "7. Robustness: success vs noise on the observed object position", "myodex14", _robustness),
+    Spec("smoke", "Smoke test: the whole pipeline at a tiny budget", "spheresmall-lift", _smoke,
+         base_scale=2 / PAPER_FINETUNE, default_scale=1.0, common=SMOKE_COMMON),
+)}
+
+
+def _diversity_heldout() -> list[str]:
+    sets = task_sets()
+    used = set(sets["alt-diverse14"]) | set(sets["alt-homogeneous14"]) | set(sets["myodex14"])
+    return [t for t in sets["paper57"] if t not in used]
+
+
+def plan_experiment(spec_name: str, scale: float | None = None, tasks: str | None = None) -> Plan:
+    """Expand a spec at ``scale`` x the paper's budget (default: the spec's, 0.01 for the paper's
+    experiments); ``tasks`` replaces its default task list."""
+    if spec_name not in SPECS:
+        import difflib
+
+        close = difflib.get_close_matches(spec_name, list(SPECS), n=3, cutoff=0.3)
+        raise UnknownTaskError(f"unknown experiment spec {spec_name!r}" + (f"; closest: {', '.join(close)}" if close else "")
+                               + f". Specs: {', '.join(SPECS)}")
+    spec = SPECS[spec_name]
+    scale = spec.default_scale if scale is None else scale
+    if scale <= 0:
+        raise ValueError("--scale must be > 0 (1.0 is the paper's full budget)")
+    if tasks:
+        names = [t.name for t in resolve_tasks(tasks)]
+    elif spec.default_tasks == "diversity-heldout":
+        names = _diversity_heldout()
+    else:
+        names = [t.name for t in resolve_tasks(spec.default_tasks)]
+    effective = scale * spec.base_scale
+    plan = Plan(spec_name, scale, names)
+    builder = _Builder(plan, spec.common, _scaled(PAPER_PRETRAIN, effective), _scaled(PAPER_FINETUNE, effective),
+                       max(1_000, round(PAPER_SAMPLES_PER_EXPERT * effective)))
+    spi = next((int(a.split("=")[1]) for a in spec.common if a.startswith("samples_per_iteration=")), 4096)
+    plan.budget = {"pretrain_iterations": builder.pretrain, "finetune_iterations": builder.finetune,
+                   "samples_per_expert": builder.samples, "samples_per_iteration": spi}
+    spec.build(builder, names)
+    return plan

@@ -1,0 +1,118 @@
+import json
+import os
+import socket
+
+import pytest
+
+from myodex.experiments.report import iterations_to_solve, write_report
+from myodex.experiments.runner import plan_status, run_plan, run_status
+from myodex.experiments.specs import SPECS, Plan, Run, plan_experiment
+from myodex.tasks import UnknownTaskError
+
+
+@pytest.mark.parametrize("name", sorted(SPECS))
+def test_every_spec_is_a_valid_run_graph(name):
+    plan = plan_experiment(name)
+    names = [r.name for r in plan.runs]
+    assert len(names) == len(set(names))
+    position = {n: i for i, n in enumerate(names)}
+    for run in plan.runs:
+        assert all(position[d] < position[run.name] for d in run.deps), f"{run.name} listed before a dependency"
+    referenced = {r for c in plan.comparisons for runs in c.learners.values() for r in runs.values()}
+    referenced |= {e.run for e in plan.evaluations}
+    assert referenced <= set(names)
+
+
+def test_transfer_spec_shape_and_scaling():
+    plan = plan_experiment("transfer", scale=0.02)
+    assert len(plan.tasks) == 43 and plan.budget["finetune_iterations"] == 250
+    learners = plan.comparisons[0].learners
+    assert set(learners) == {"expert", "student", "myodex"} and all(len(v) == 43 for v in learners.values())
+    student = next(r for r in plan.runs if r.name == "student-myodex14")
+    assert len(student.deps) == 14 and "20000" in student.args  # 1M samples per expert x 0.02
+    finetune = next(r for r in plan.runs if r.name == "ft-myodex-" + plan.tasks[0])
+    assert finetune.deps == ("prior-myodex14",) and "250" in finetune.args
+    subset = plan_experiment("transfer", scale=0.02, tasks="mouse-lift,duck-lift")
+    assert subset.tasks == ["mouse-lift", "duck-lift"] and len(subset.runs) == 14 + 1 + 1 + 3 * 2
+
+
+def test_checkpoint_spec_finetunes_from_each_kept_checkpoint():
+    plan = plan_experiment("checkpoints", scale=0.01, tasks="mouse-lift")
+    prior = next(r for r in plan.runs if r.name == "prior-myodex14-long")
+    assert prior.args[prior.args.index("--checkpoint-at") + 1] == "25,75,125,375"
+    sources = sorted(r.args[r.args.index("--prior") + 1] for r in plan.runs if r.args[0] == "finetune")
+    assert sources == [f"prior-myodex14-long/checkpoints/iter_{i}.zip" for i in (125, 25, 375, 75)]
+
+
+def test_unknown_spec_suggests_names():
+    with pytest.raises(UnknownTaskError, match="transfer"):
+        plan_experiment("transfr")
+
+
+def test_iterations_to_solve_is_the_first_evaluation_at_0_8():
+    rows = [{"iteration": i, "mode": m, "success": s} for i, m, s in
+            [(0, "deterministic", 0.1), (5, "stochastic", 0.9), (10, "deterministic", 0.79), (15, "deterministic", 0.8),
+             (20, "deterministic", 0.95)]]
+    assert iterations_to_solve(rows) == 15
+    assert iterations_to_solve(rows[:3]) is None
+
+
+def _check_smoke(root, tmp_path):
+    plan = plan_experiment("smoke")
+    assert set(plan_status(root, plan).values()) == {"done"}
+    report = write_report(root, tmp_path / "report")
+    text = report.read_text()
+    for section in ("## transfer", "## zero-shot", "## robustness", "| expert |", "| student |", "| myodex |", "0.89 ± 0.25"):
+        assert section in text
+    assert (tmp_path / "report" / "fig1_transfer_curves.png").stat().st_size > 10_000
+    assert (tmp_path / "report" / "success_vs_noise.png").exists()
+    student = json.loads((root / "student-cylindersmall-lift+phone-lift" / "config.json").read_text())
+    assert student["distill"]["samples_per_expert"] == 1000
+
+
+def test_smoke_pipeline_local_pool_then_rerun_is_idempotent(tmp_path):
+    root = tmp_path / "smoke"
+    messages = []
+    states = run_plan(plan_experiment("smoke"), root, workers=2, log=messages.append)
+    assert set(states.values()) == {"done"}, "\n".join(messages)
+    _check_smoke(root, tmp_path)
+    again = []
+    run_plan(plan_experiment("smoke"), root, workers=2, log=again.append)
+    assert again == ["smoke at scale 1: 11 runs, 11 already done, 2 worker(s)"]
+
+
+def test_smoke_pipeline_on_ray_local(tmp_path):
+    pytest.importorskip("ray")
+    import ray
+
+    root = tmp_path / "smoke"
+    try:
+        states = run_plan(plan_experiment("smoke"), root, workers=2, ray_address="local", log=lambda _: None)
+    finally:
+        ray.shutdown()
+    assert set(states.values()) == {"done"}
+    _check_smoke(root, tmp_path)
+
+
+def test_a_failed_run_blocks_its_dependents_only(tmp_path):
+    plan = Plan("custom", 1.0, ["mouse-lift"], runs=[
+        Run("broken", ("eval", "missing.zip", "--out", "broken/eval.json")),
+        Run("after-broken", ("tasks", "--set", "myodex6"), ("broken",)),
+        Run("independent", ("tasks", "--set", "myodex6")),
+    ])
+    messages = []
+    states = run_plan(plan, tmp_path, workers=2, log=messages.append)
+    assert states == {"broken": "failed", "after-broken": "blocked", "independent": "done"}
+    failure = next(m for m in messages if m.startswith("FAILED"))
+    assert "broken/log.txt" in failure and "missing.zip: no such checkpoint" in failure
+    assert "banana-pass1" in (tmp_path / "independent" / "log.txt").read_text()
+
+
+def test_an_interrupted_run_is_pending_again(tmp_path):
+    run = Run("r", ("tasks",))
+    (tmp_path / "r").mkdir()
+    status = {"state": "running", "host": socket.gethostname(), "pid": os.getpid()}
+    (tmp_path / "r" / "status.json").write_text(json.dumps(status))
+    assert run_status(tmp_path, run) == "running"
+    (tmp_path / "r" / "status.json").write_text(json.dumps({**status, "pid": 2**22 + 12345}))
+    assert run_status(tmp_path, run) == "pending"
