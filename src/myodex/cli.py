@@ -206,6 +206,31 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_synergy(args: argparse.Namespace) -> int:
+    from myodex.analysis.synergy import analyse, write_outputs
+    from myodex.rl import TrainedPolicy
+    from myodex.tasks import resolve_tasks
+
+    policies = []
+    for checkpoint in args.checkpoints:
+        policy = TrainedPolicy.load(checkpoint)
+        run_name = policy.path.parent.parent.name if policy.path.parent.name == "checkpoints" else policy.path.stem
+        tasks = resolve_tasks(args.tasks or policy.train_config.tasks)
+        policies.append((f"{run_name}@{policy.iteration}", policy, tasks))
+    result = analyse(policies, rollouts=args.rollouts, max_synergies=args.max_synergies,
+                     similarity_synergies=args.similarity_synergies, seeds=args.seeds, deterministic=not args.stochastic)
+    path = write_outputs(result, Path(args.out))
+    print(f"{'policy':40s} {'tasks':>5s} {'VAF@k=1':>8s} {'k(80%)':>7s} {'k(90%)':>7s}")
+    for row in result.policies:
+        print(f"{row['policy']:40s} {len(row['tasks']):5d} {row['vaf'][0]:8.1f} {str(row['n_synergies_vaf80']):>7s} "
+              f"{str(row['n_synergies_vaf90']):>7s}")
+    for group in result.similarity_groups:
+        print(f"similar synergies ({group['group']}, {group['pairs']} task pairs, {group['seeds']} NMF seeds, "
+              f"{group['synergies']} synergies): {group['similar_synergies_mean']:.2f} ± {group['similar_synergies_std']:.2f}")
+    print(f"wrote {path}")
+    return 0
+
+
 def _print_metric_table(rows: list[dict]) -> None:
     print(f"{'task':26s} {'mode':13s} {'success':>7s} {'obj err (m)':>11s} {'orient (rad)':>12s} {'solved':>6s}")
     for r in rows:
@@ -355,6 +380,17 @@ def build_parser() -> argparse.ArgumentParser:
         else:
             command.add_argument("--json", action="store_true")
         command.set_defaults(func=func)
+
+    synergy = sub.add_parser("synergy", help="muscle synergies (NMF): VAF curves and cross-task similarity")
+    synergy.add_argument("checkpoints", nargs="+", help="checkpoints or run directories (experts: one per task)")
+    synergy.add_argument("--tasks", help="tasks to play every policy on (default: each policy's own tasks)")
+    synergy.add_argument("--rollouts", type=int, default=5)
+    synergy.add_argument("--max-synergies", type=int, default=20, help="VAF curve for k = 1..K")
+    synergy.add_argument("--similarity-synergies", type=int, default=12, help="synergies per task for the similarity count")
+    synergy.add_argument("--seeds", type=int, default=10, help="NMF random seeds for the similarity count")
+    synergy.add_argument("--stochastic", action="store_true", help="sample actions (default: the mean action)")
+    synergy.add_argument("--out", required=True)
+    synergy.set_defaults(func=_cmd_synergy)
 
     report = sub.add_parser("report", help="Markdown report with tables and figures of an experiment run root")
     report.add_argument("source", help="experiment run root, or a spec name (its default root runs/SPEC)")

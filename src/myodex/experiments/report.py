@@ -170,6 +170,28 @@ def _evaluation_sections(root: Path, plan: Plan, out: Path) -> list[str]:
     return lines
 
 
+def _synergy_sections(root: Path, out: Path) -> list[str]:
+    """Every ``synergy.json`` under the run root (written by ``myodex synergy --out ROOT/...``)."""
+    import shutil
+
+    lines: list[str] = []
+    for index, path in enumerate(sorted(root.glob("**/synergy.json"))):
+        data = json.loads(path.read_text())
+        lines += [f"## muscle synergies ({path.parent.relative_to(root)})", "",
+                  "| policy | tasks | k for VAF 80% | k for VAF 90% |", "|---|---|---|---|"]
+        lines += [f"| {p['policy']} | {len(p['tasks'])} | {p['n_synergies_vaf80']} | {p['n_synergies_vaf90']} |" for p in data["policies"]]
+        if data.get("similar_synergies_mean") is not None:
+            lines += ["", f"Similar synergies between tasks: {data['similar_synergies_mean']:.2f} ± "
+                      f"{data['similar_synergies_std']:.2f} (paper, 12 synergies: experts 1.86 ± 1.19, student 1.71 ± 1.29, "
+                      "MyoDex 5.56 ± 1.59)."]
+        for figure in sorted(path.parent.glob("*.png")):
+            target = f"synergy{index}_{figure.name}"
+            shutil.copyfile(figure, out / target)
+            lines += ["", f"![{figure.stem}]({target})"]
+        lines.append("")
+    return lines
+
+
 def _eval_table(rows: list[dict[str, Any]] | None) -> list[str]:
     if not rows:
         return ["(not run yet)", ""]
@@ -202,6 +224,7 @@ def write_report(root: str | Path, out: str | Path) -> Path:
     for k, comparison in enumerate(plan.comparisons, 1):
         lines += _comparison_section(root, plan, comparison, out, k)
     lines += _evaluation_sections(root, plan, out)
+    lines += _synergy_sections(root, out)
     report = out / "report.md"
     report.write_text("\n".join(lines) + "\n")
     return report

@@ -1,0 +1,1 @@
+"""Analyses of trained policies: muscle synergies (robustness lives in the experiment specs)."""
