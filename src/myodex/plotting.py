@@ -38,9 +38,10 @@ def plot_learning_curves(run_dir: str | Path, out: str | Path | None = None, mod
     axes[0].set_ylim(-0.02, 1.02)
     config = run.stored_config()
     fig.suptitle(f"{run.path.name}: {config['tasks']} ({mode} evaluation, {rows[0]['episodes']} episodes per task)")
-    handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="center right", fontsize=7, frameon=False)
-    fig.tight_layout(rect=(0, 0, 0.8 if len(by_task) > 1 else 0.85, 0.95))
+    if len(by_task) > 1:
+        handles, labels = axes[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="center right", fontsize=7, frameon=False)
+    fig.tight_layout(rect=(0, 0, 0.8 if len(by_task) > 1 else 1.0, 0.95))
     out = Path(out) if out else run.path / "curves.png"
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=120)
