@@ -79,6 +79,16 @@ def test_smoke_pipeline_local_pool_then_rerun_is_idempotent(tmp_path):
     again = []
     run_plan(plan_experiment("smoke"), root, workers=2, log=again.append)
     assert again == ["smoke at scale 1: 11 runs, 11 already done, 2 worker(s)"]
+    # a synergy analysis written under the run root becomes a report section
+    from myodex.analysis.synergy import analyse, write_outputs
+    from myodex.rl import TrainedPolicy
+    from myodex.tasks import resolve_tasks
+
+    prior = TrainedPolicy.load(root / "prior-cylindersmall-lift+phone-lift")
+    write_outputs(analyse([("prior", prior, resolve_tasks("cylindersmall-lift,phone-lift"))], rollouts=1,
+                          max_synergies=3, similarity_synergies=2, seeds=1), root / "synergy")
+    text = write_report(root, tmp_path / "report2").read_text()
+    assert "## muscle synergies (synergy)" in text and (tmp_path / "report2" / "synergy0_vaf.png").exists()
 
 
 def test_smoke_pipeline_on_ray_local(tmp_path):

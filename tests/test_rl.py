@@ -234,3 +234,38 @@ def test_deterministic_episodes_repeat_exactly_so_they_run_once(trained_run):
     noisy = EnvConfig(init_qpos_noise=0.01)
     rows = evaluate(policy, tasks, episodes=3, seed=1, env_config=noisy, modes=("deterministic",))
     assert rows[0]["episodes"] == 3
+
+
+def test_distilled_student_imitates_its_experts_and_is_an_ordinary_checkpoint(trained_run, tmp_path):
+    from myodex.rl.distill import DistillConfig, distill
+
+    config = DistillConfig(experts=(str(trained_run),), samples_per_expert=400, epochs=3, num_envs=8, eval_episodes=1)
+    result = distill(config, tmp_path / "student", progress=False)
+    data = np.load(tmp_path / "student" / "dataset" / "expert_0.npz")
+    assert data["observations"].shape == (400, 110) and data["actions"].shape == (400, 45)
+    assert set(data["task"]) == set(TASKS.split(","))
+    expert = TrainedPolicy.load(trained_run)
+    mean, _ = expert.distribution(data["observations"][:16])
+    np.testing.assert_allclose(data["actions"][:16], np.clip(mean, -1, 1), atol=1e-5)  # labels are the mean action
+    student = TrainedPolicy.load(tmp_path / "student")
+    losses = student.header["bc_loss"]
+    assert len(losses) == 3 and losses[-1] < losses[0]
+    assert student.iteration == 0 and student.train_config.tasks == TASKS
+    assert result.final_metrics and {r["task"] for r in result.final_metrics} == set(TASKS.split(","))
+    again = distill(config, tmp_path / "student", progress=False)  # a finished student is returned, not redone
+    assert again.checkpoint == result.checkpoint and again.final_loss == pytest.approx(losses[-1])
+
+
+def test_finetune_starts_from_the_prior(trained_run, tmp_path):
+    import dataclasses
+
+    config = dataclasses.replace(_tiny(iterations=1, eval_every=0), tasks="mouse-lift", init_from=str(trained_run),
+                                 reset_log_std=True)
+    train(config, tmp_path, progress=False)
+    prior = TrainedPolicy.load(trained_run)
+    tuned = TrainedPolicy.load(tmp_path)
+    assert tuned.stats.count > prior.stats.count  # normalisation continued from the prior's statistics
+    before = prior.model.policy.state_dict()["mlp_extractor.policy_net.0.weight"]
+    after = tuned.model.policy.state_dict()["mlp_extractor.policy_net.0.weight"]
+    assert (after - before).abs().max() < 0.05  # one small update away from the prior, not a fresh init
+    assert json.loads((tmp_path / "config.json").read_text())["init_from"] == str(trained_run)

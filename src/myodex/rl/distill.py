@@ -105,7 +105,7 @@ def behaviour_clone(model, stats: ObservationStats, observations: np.ndarray, ac
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
-            total += float(loss) * len(index)
+            total += loss.item() * len(index)
         losses.append(total / len(order))
         if progress is not None:
             progress.set_postfix(loss=f"{losses[-1]:.5f}")
