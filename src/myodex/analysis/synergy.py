@@ -167,6 +167,7 @@ def write_outputs(result: SynergyResult, out: Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     out.mkdir(parents=True, exist_ok=True)
     data = {"policies": result.policies, "similar_synergies_mean": result.similar_synergies_mean,
@@ -189,6 +190,7 @@ def write_outputs(result: SynergyResult, out: Path) -> Path:
         ax.plot(range(1, len(row["vaf"]) + 1), row["vaf"], marker=".", label=row["policy"])
     for level in (80, 90):
         ax.axhline(level, color="gray", ls="--", lw=0.8)
+    ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
     ax.set_xlabel("number of synergies k")
     ax.set_ylabel("VAF (%)")
     ax.set_ylim(min(50, min(min(r["vaf"]) for r in result.policies)), 100.5)
