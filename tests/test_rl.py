@@ -102,6 +102,14 @@ def test_resume_with_another_config_names_the_keys(trained_run):
               trained_run, progress=False)
 
 
+def test_a_run_from_an_older_version_resumes_when_only_new_defaulted_fields_are_missing(tmp_path):
+    train(_tiny(iterations=1, eval_every=0), tmp_path, progress=False)
+    stored = json.loads((tmp_path / "config.json").read_text())
+    del stored["reset_log_std"], stored["ppo"]["clip_observations"]  # fields an older myodex did not write
+    (tmp_path / "config.json").write_text(json.dumps(stored))
+    assert train(_tiny(iterations=2, eval_every=0), tmp_path, progress=False).iteration == 2
+
+
 def test_kill_9_loses_at_most_the_work_since_the_last_checkpoint(tmp_path):
     command = [sys.executable, "-m", "myodex", "train", "--tasks", "mouse-lift", "--iterations", "40", "--num-envs", "4",
                "--run-dir", str(tmp_path), "--eval-every", "1", "--eval-episodes", "1", "--checkpoint-every", "1",

@@ -19,7 +19,7 @@ import json
 import os
 import re
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Callable, Iterable
 
 from myodex.rl.checkpoint import CheckpointError, write_atomic
 
@@ -44,8 +44,11 @@ class RunDirectory:
         self.latest_path = self.checkpoint_dir / "latest.json"
 
     # ------------------------------------------------------------------ config
-    def prepare(self, config: dict[str, Any]) -> None:
-        """Create the run, or check that ``config`` matches the one it was started with."""
+    def prepare(self, config: dict[str, Any], upgrade: Callable[[dict], dict] | None = None) -> None:
+        """Create the run, or check that ``config`` matches the one it was started with.
+
+        ``upgrade`` rebuilds a stored config with today's defaults for fields it predates, so a run
+        started by an older myodex resumes unless a setting really differs."""
         from myodex.rl.config import config_differences
 
         self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
@@ -54,6 +57,8 @@ class RunDirectory:
                 stored = json.loads(self.config_path.read_text())
             except json.JSONDecodeError as error:
                 raise ConfigMismatchError(f"{self.config_path}: unreadable ({error})") from None
+            if upgrade is not None:
+                stored = upgrade(stored)
             differing = config_differences(stored, config)
             if differing:
                 details = "; ".join(f"{k}: run has {_lookup(stored, k)!r}, now {_lookup(config, k)!r}" for k in differing)

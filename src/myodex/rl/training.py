@@ -136,7 +136,7 @@ def _due(iteration: int, every: int) -> bool:
 def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> TrainResult:
     """Train (or resume) the run in ``run_dir`` up to ``config.iterations``."""
     run = RunDirectory(run_dir)
-    run.prepare(config.to_dict())
+    run.prepare(config.to_dict(), upgrade=lambda stored: TrainConfig.from_dict(stored).to_dict())
     tasks = resolve_tasks(config.tasks)
     env = make_training_env(config)
     spi = config.ppo.samples_per_iteration
