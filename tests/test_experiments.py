@@ -126,3 +126,16 @@ def test_an_interrupted_run_is_pending_again(tmp_path):
     assert run_status(tmp_path, run) == "running"
     (tmp_path / "r" / "status.json").write_text(json.dumps({**status, "pid": 2**22 + 12345}))
     assert run_status(tmp_path, run) == "pending"
+
+
+def test_a_launcher_error_fails_that_run_with_its_message(tmp_path, monkeypatch):
+    import myodex.experiments.runner as runner
+
+    def broken(root, run, threads):
+        raise OSError("no such interpreter")
+
+    monkeypatch.setattr(runner, "execute", broken)
+    messages = []
+    plan = Plan("custom", 1.0, [], runs=[Run("a", ("tasks",))])
+    assert run_plan(plan, tmp_path, log=messages.append) == {"a": "failed"}
+    assert any("launcher error: OSError: no such interpreter" in m for m in messages)

@@ -116,23 +116,25 @@ def run_plan(plan: Plan, root: str | Path, workers: int = 1, ray_address: str | 
             finished, _ = wait(running, return_when=FIRST_COMPLETED)
             for future in finished:
                 run = running.pop(future)
-                code, seconds = future.result()
+                code, seconds, launch_error = future.result()
                 states[run.name] = "done" if code == 0 else "failed"
                 _write_status(root, run, states[run.name], returncode=code, seconds=round(seconds, 1))
                 if code == 0:
                     log(f"done     {run.name} ({seconds:.0f} s)")
                 else:
-                    log(f"FAILED   {run.name} (exit {code}); log: {root / run.name / 'log.txt'}\n{_tail(root / run.name / 'log.txt')}")
+                    detail = f"launcher error: {launch_error}" if launch_error else _tail(root / run.name / "log.txt")
+                    log(f"FAILED   {run.name} (exit {code}); log: {root / run.name / 'log.txt'}\n{detail}")
     return states
 
 
-def _timed(launch, run: Run) -> tuple[int, float]:
+def _timed(launch, run: Run) -> tuple[int, float, str | None]:
+    """(exit code, seconds, launcher error): a launcher failure (e.g. Ray lost a node) is that run's
+    failure, not the runner's."""
     start = time.perf_counter()
     try:
-        code = launch(run)
-    except Exception as error:  # noqa: BLE001 - a launcher failure is that run's failure, not the runner's
-        code = f"launcher error: {error}"
-    return (code if isinstance(code, int) else 1), time.perf_counter() - start
+        return launch(run), time.perf_counter() - start, None
+    except Exception as error:  # noqa: BLE001
+        return 1, time.perf_counter() - start, f"{type(error).__name__}: {error}"
 
 
 def _ray_launcher(address: str, root: Path, threads: int):
