@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import asdict
 import platform
 import time
 from pathlib import Path
@@ -60,7 +61,7 @@ def main() -> None:
     for name, rate in rows:
         print(f"{name:38s} {rate:12.0f} {rate / batched.physics_ceiling_steps_per_s:11.1%}")
     print(f"batched env / TrackEnv: {batched.env_steps_per_s / track:.2f}x")
-    record = {**batched.as_dict(), "track_env_task": args.track_env_task, "track_env_steps_per_s": track,
+    record = {**asdict(batched), "track_env_task": args.track_env_task, "track_env_steps_per_s": track,
               "speedup_vs_track_env": batched.env_steps_per_s / track, "machine": platform.node(),
               "processor": platform.processor(), "date": time.strftime("%Y-%m-%d %H:%M:%S")}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import asdict
 import platform
 import time
 from pathlib import Path
@@ -35,7 +36,7 @@ def main() -> None:
 
     resolve_tasks(args.tasks)  # fail early on a typo
     result = measure_train_throughput(args.tasks, num_envs=args.num_envs, iterations=args.iterations)
-    record = {**result.as_dict(), "machine": platform.node(), "date": time.strftime("%Y-%m-%d %H:%M:%S")}
+    record = {**asdict(result), "machine": platform.node(), "date": time.strftime("%Y-%m-%d %H:%M:%S")}
     if args.baseline != "none":
         rate = measure_paper_stack(args.baseline_task, num_envs=args.baseline_envs, subprocess=args.baseline == "subproc")
         record.update(paper_stack=f"SB3 PPO + myosuite TrackEnv x{args.baseline_envs} ({args.baseline}, {args.baseline_task})",

@@ -13,7 +13,7 @@ from __future__ import annotations
 import contextlib
 import io
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -30,9 +30,6 @@ class EnvBenchmark:
     env_steps_per_s: float
     physics_ceiling_steps_per_s: float
     ratio: float
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def measure_env_throughput(tasks, num_envs: int = 32, seconds: float = 10.0, seed: int = 0, slices: int = 10) -> EnvBenchmark:
@@ -95,9 +92,6 @@ class TrainBenchmark:
     env_only_steps_per_s: float
     ratio: float
     update_overhead_s_per_iteration: float
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def measure_train_throughput(tasks, num_envs: int = 32, iterations: int = 4, seed: int = 0) -> TrainBenchmark:

@@ -37,7 +37,9 @@ def _cmd_bench_env(args: argparse.Namespace) -> int:
 
     result = measure_env_throughput(args.tasks, num_envs=args.num_envs, seconds=args.seconds, seed=args.seed)
     if args.json:
-        print(json.dumps(result.as_dict(), indent=1))
+        import dataclasses
+
+        print(json.dumps(dataclasses.asdict(result), indent=1))
     else:
         print(f"tasks: {len(result.tasks)}  envs: {result.num_envs}  threads: {result.num_threads}  "
               f"measured: {result.seconds:.1f} s")

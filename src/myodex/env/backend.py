@@ -19,11 +19,15 @@ _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _CTRL = mujoco.mjtState.mjSTATE_CTRL
 
 
+def usable_cores() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 def default_thread_count() -> int:
     """``MYODEX_NUM_THREADS`` if set (experiment workers share the machine), else the usable cores."""
     if os.environ.get("MYODEX_NUM_THREADS"):
         return int(os.environ["MYODEX_NUM_THREADS"])
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return usable_cores()
 
 
 @dataclass

@@ -22,6 +22,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Callable
 
+from myodex.env.backend import usable_cores
 from myodex.experiments.specs import Plan, Run
 from myodex.rl.checkpoint import write_atomic
 
@@ -87,8 +88,7 @@ def run_plan(plan: Plan, root: str | Path, workers: int = 1, ray_address: str | 
     """Run everything not done yet; returns the final state of every run."""
     root = Path(root).resolve()
     write_manifest(root, plan)
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    threads = max(1, cores // workers)
+    threads = max(1, usable_cores() // workers)
     launch = _ray_launcher(ray_address, root, threads) if ray_address else (lambda run: execute(root, run, threads))
     states = plan_status(root, plan)
     for name, state in states.items():

@@ -118,13 +118,19 @@ def _scaled(paper: int, scale: float) -> int:
     return max(1, round(paper * scale))
 
 
-def _transfer(b: _Builder, tasks: list[str]) -> None:
-    prior, student = b.prior("myodex14"), b.student("myodex14")
+def _three_learners(b: _Builder, pretrain_tasks: str, tasks: list[str]) -> str:
+    """Expert from scratch vs fine-tuned student vs fine-tuned prior on ``tasks``; returns the prior."""
+    prior, student = b.prior(pretrain_tasks), b.student(pretrain_tasks)
     b.plan.comparisons.append(Comparison("transfer", {
         "expert": {t: b.expert(t) for t in tasks},
         "student": {t: b.finetune_from("student", student, t) for t in tasks},
         "myodex": {t: b.finetune_from("myodex", prior, t) for t in tasks},
     }, paper=PAPER_TRANSFER))
+    return prior
+
+
+def _transfer(b: _Builder, tasks: list[str]) -> None:
+    _three_learners(b, "myodex14", tasks)
 
 
 def _multitask(b: _Builder, tasks: list[str]) -> None:
@@ -175,13 +181,7 @@ def _robustness(b: _Builder, tasks: list[str]) -> None:
 def _smoke(b: _Builder, tasks: list[str]) -> None:
     """Two experts, their student, a prior on the same two tasks, all three learners fine-tuned on
     one unseen task, zero-shot and robustness evaluations: the whole pipeline at a tiny budget."""
-    seen = "cylindersmall-lift,phone-lift"
-    prior, student = b.prior(seen), b.student(seen)
-    b.plan.comparisons.append(Comparison("transfer", {
-        "expert": {t: b.expert(t) for t in tasks},
-        "student": {t: b.finetune_from("student", student, t) for t in tasks},
-        "myodex": {t: b.finetune_from("myodex", prior, t) for t in tasks},
-    }, paper=PAPER_TRANSFER))
+    prior = _three_learners(b, "cylindersmall-lift,phone-lift", tasks)
     joined = ",".join(tasks)
     b.evaluate("zero-shot", "myodex", prior, joined)
     for noise in (0, 50, 100):

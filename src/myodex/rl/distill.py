@@ -117,7 +117,7 @@ def distill(config: DistillConfig, run_dir: str | Path, progress: bool = True) -
     run = RunDirectory(run_dir)
     expert_paths = [resolve_checkpoint(e) for e in config.experts]
     experts = [TrainedPolicy.load(p) for p in expert_paths]
-    layouts = {json_key(e.train_config.env) for e in experts}
+    layouts = {_env_key(e.train_config.env) for e in experts}
     if len(layouts) > 1:
         raise ValueError("experts were trained with different environment configurations; a student needs one observation layout")
     task_names = list(dict.fromkeys(name for e in experts for name in e.header["config"]["task_names"]))
@@ -175,7 +175,8 @@ def distill(config: DistillConfig, run_dir: str | Path, progress: bool = True) -
     return DistillResult(run.checkpoint_path(0), len(observations), losses[-1], rows)
 
 
-def json_key(config) -> str:
+def _env_key(config) -> str:
+    """The env configuration minus the machine-specific thread count, as a comparable string."""
     return json.dumps(dataclasses.asdict(dataclasses.replace(config, num_threads=None)), sort_keys=True)
 
 
