@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import os
 import signal
@@ -388,3 +389,24 @@ def test_metrics_of_an_older_run_gain_the_lift_columns(tmp_path):
     assert [r["iteration"] for r in rows] == [0, 1]
     assert np.isnan(rows[0]["max_lift"]) and rows[1]["max_lift"] == 0.05 and rows[1]["lifted_success"] == 0.25
     assert run.metrics_path.read_text().splitlines()[0].split(",") == list(METRIC_COLUMNS)
+
+
+def test_exploration_schedule_caps_the_policy_std(tmp_path):
+    from myodex.rl.checkpoint import TrainedPolicy
+    from myodex.rl.config import log_std_ceiling
+
+    ppo = PPOConfig(samples_per_iteration=64, batch_size=32, n_epochs=2, ent_coef=1.0,  # entropy pushes std up
+                    final_log_std=-3.0, log_std_decay_samples=128)
+    assert log_std_ceiling(ppo, 0) == -1.6 and log_std_ceiling(ppo, 64) == pytest.approx(-2.3)
+    assert log_std_ceiling(ppo, 10_000) == -3.0 and log_std_ceiling(PPOConfig(), 10_000) is None
+    with pytest.raises(ValueError, match="must not exceed log_std_init"):
+        PPOConfig(final_log_std=0.0)
+    train(_tiny(iterations=4, eval_every=0, checkpoint_every=4, ppo=ppo), tmp_path, progress=False)
+    # the last rollout started at 192 samples (cap -3.0); the update after it may raise the std, but only by
+    # what 2 epochs of 2 minibatches at lr 1e-5 can move it
+    log_std = TrainedPolicy.load(tmp_path / "checkpoints" / "iter_4.zip").model.policy.log_std.detach().numpy()
+    assert log_std.max() < -2.99
+    free = tmp_path / "free"
+    train(_tiny(iterations=4, eval_every=0, checkpoint_every=4, ppo=dataclasses.replace(ppo, final_log_std=None)),
+          free, progress=False)
+    assert TrainedPolicy.load(free / "checkpoints" / "iter_4.zip").model.policy.log_std.detach().numpy().min() > -1.6

@@ -29,11 +29,20 @@ class PPOConfig:
     learning_rate: float = 1e-5  # TCDM experiments/agent/ppo.yaml; myosuite hydra_myo_sb3_ppo_config.yaml
     activation: str = "tanh"  # SB3 default, kept by TCDM's ActorCriticPolicy
     log_std_init: float = -1.6  # TCDM ppo.yaml (std 0.2)
+    # Exploration schedule: the policy's log std is capped by a line from log_std_init (sample 0) to
+    # final_log_std (at log_std_decay_samples, then constant). None: the std is learned freely (paper).
+    final_log_std: float | None = None
+    log_std_decay_samples: int = 1_000_000
     max_grad_norm: float = 0.5  # SB3 default, kept by TCDM
     normalize_observations: bool = True  # myosuite agents/sb3_job_script.py: VecNormalize(norm_obs=True)
     clip_observations: float = 10.0  # same source (clip_obs=10)
 
     def __post_init__(self):
+        if self.final_log_std is not None and self.final_log_std > self.log_std_init:
+            raise ValueError(f"final_log_std={self.final_log_std} must not exceed log_std_init={self.log_std_init}: "
+                             "the schedule only shrinks exploration")
+        if self.log_std_decay_samples < 1:
+            raise ValueError("log_std_decay_samples must be >= 1")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}")
         if self.samples_per_iteration % self.batch_size:
@@ -43,6 +52,14 @@ class PPOConfig:
 
 
 ACTIVATIONS = ("tanh", "relu", "elu")
+
+
+def log_std_ceiling(ppo: PPOConfig, samples: int) -> float | None:
+    """The exploration schedule's cap on the policy's log std after ``samples`` (None: no cap)."""
+    if ppo.final_log_std is None:
+        return None
+    progress = min(1.0, samples / ppo.log_std_decay_samples)
+    return ppo.log_std_init + progress * (ppo.final_log_std - ppo.log_std_init)
 
 
 @dataclass(frozen=True)

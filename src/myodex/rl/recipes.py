@@ -37,6 +37,9 @@ _SHAPED = _START + ("reference_init=0.5", "hand_pose_scale=1.0", "lifted_trackin
 # More PPO updates per sample, after Lattice's MyoHand settings (lr 2.5e-5, clip 0.3, lambda 0.9).
 _HARDER_UPDATES = ("learning_rate=3e-5", "n_epochs=10", "batch_size=128", "clip_range=0.3", "gae_lambda=0.9",
                    "gamma=0.99")
+# Exploration annealed from std 0.2 to 0.05 over the first 1M samples: under the nonlinear muscle map,
+# zero-mean noise raises the mean excitation, so a stochastic policy's grip is not its mean action's.
+_ANNEALED = _HARDER_UPDATES + ("final_log_std=-3.0", "log_std_decay_samples=1000000")
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("paper", "the paper's PPO and reward (TCDM where it is silent) on myodex's physics defaults"),
@@ -48,6 +51,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
                      "lifted-phase tracking, no effort cost", env=_SHAPED),
     Recipe("shaped-harder", "'shaped' with 4x the PPO updates per sample (Lattice-like lr, clip, lambda, gamma)",
            env=_SHAPED, ppo=_HARDER_UPDATES),
+    Recipe("annealed", "'shaped-harder' with the exploration std annealed from 0.2 to 0.05 over the first 1M "
+                       "samples, so the mean action keeps the grip the noisy policy learned",
+           env=_SHAPED, ppo=_ANNEALED),
 )}
 DEFAULT_RECIPE = "paper"
 

@@ -27,7 +27,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from myodex.env.vec_env import MyoDexVecEnv, assign_tasks
 from myodex.rl.checkpoint import ObservationStats, TrainedPolicy, read_checkpoint, save_checkpoint
-from myodex.rl.config import TrainConfig
+from myodex.rl.config import PPOConfig, TrainConfig, log_std_ceiling
 from myodex.rl.evaluation import MODES, evaluate
 from myodex.rl.run_dir import RunDirectory
 from myodex.tasks import resolve_tasks
@@ -82,13 +82,20 @@ def restore_observation_stats(env: VecNormalize, stats: ObservationStats) -> Non
 
 
 class _TrainingMonitor(BaseCallback):
-    """Per-task metrics of the training episodes to TensorBoard, and the progress bar."""
+    """The exploration schedule, per-task metrics of the training episodes to TensorBoard, and the progress bar."""
 
-    def __init__(self, bar, samples_per_iteration: int):
+    def __init__(self, bar, ppo: PPOConfig):
         super().__init__()
-        self.bar, self.samples_per_iteration = bar, samples_per_iteration
+        self.bar, self.ppo, self.samples_per_iteration = bar, ppo, ppo.samples_per_iteration
         self.episodes: dict[str, list[dict[str, Any]]] = defaultdict(list)
         self.eval_success: float | None = None
+
+    def _on_rollout_start(self) -> None:
+        """Apply the exploration schedule before the rollout, so its log-probabilities are the capped policy's."""
+        ceiling = log_std_ceiling(self.ppo, self.model.num_timesteps)
+        if ceiling is not None:
+            with torch.no_grad():
+                self.model.policy.log_std.clamp_(max=ceiling)
 
     def _on_step(self) -> bool:
         for info in self.locals["infos"]:
@@ -190,7 +197,7 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
 
         bar = tqdm(total=config.iterations, initial=min(iteration, config.iterations), unit="it",
                    desc=f"train {config.tasks}", file=sys.stderr, dynamic_ncols=True)
-    monitor = _TrainingMonitor(bar, spi)
+    monitor = _TrainingMonitor(bar, config.ppo)
     final_rows: list[dict[str, Any]] = []
     if latest is None and config.eval_every > 0:
         final_rows = evaluate_now()
