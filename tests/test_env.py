@@ -52,8 +52,11 @@ def test_bad_actions_raise_value_error():
 
 
 def test_unknown_option_is_a_clear_error():
-    with pytest.raises(TypeError, match="unknown environment option"):
+    with pytest.raises(ValueError, match="unknown option 'effort_scael' for EnvConfig"):
         myodex.make_env("mouse-lift", effort_scael=0.1)
+    env = myodex.make_env("mouse-lift", **{"reward.effort_scale": 0.0, "arm_dynamics": "myosuite", "target_lookahead": [1, 2]})
+    config = env.batch.config
+    assert (config.reward.effort_scale, config.physics.arm_dynamics, config.target_lookahead) == (0.0, "myosuite", (1, 2))
     with pytest.raises(ValueError, match="muscle_action"):
         myodex.make_env("mouse-lift", muscle_action="tanh")
 
@@ -349,3 +352,37 @@ def test_expected_controls_under_the_policy_noise():
     assert np.isfinite(result.observation).all()
     with pytest.raises(ValueError, match="controls must be finite"):
         batch.step_controls(np.full((1, 45), np.nan))
+
+
+def test_observation_noise_of_an_env_does_not_depend_on_its_neighbours():
+    config = EnvConfig(object_position_noise=0.005)
+    tasks = [get_task("mouse-lift"), get_task("duck-lift")]
+    alone, beside = TrackingBatch(tasks, config, seed=3), TrackingBatch(tasks, config, seed=3)
+    zero = np.zeros((2, ACTION_SIZE))
+    for k in range(4):
+        a, b = alone.step(zero).observation.copy(), beside.step(zero).observation.copy()
+        if k == 1:  # env 1 of one batch restarts: env 0's noise stream must not notice
+            beside.reset(np.array([1]))
+            b = beside.observe(np.array([1])).copy()
+            assert not np.allclose(a[1], b[1])
+        np.testing.assert_array_equal(a[0], b[0])
+    fresh = TrackingBatch(tasks, config, seed=3)
+    assert not np.allclose(fresh.observe()[0], fresh.observe()[0])  # a new draw on every observation
+
+
+def test_rollout_runs_every_env_through_its_first_episode_in_lock_step():
+    from myodex.env.rollout import rollout
+
+    tasks = [get_task("mouse-lift"), get_task("airplane-fly1")]
+    batch = TrackingBatch(tasks, EnvConfig(), seed=0)
+    horizons = batch.horizon.copy()
+    assert horizons[0] != horizons[1]
+    steps = list(rollout(batch, lambda _: batch.step_kinematic()))
+    assert len(steps) == horizons.max()
+    short = int(np.argmin(horizons))
+    assert [k + 1 for k, s in enumerate(steps) if short in s.ended] == [horizons[short]]
+    assert steps[horizons[short] - 1].first_episode[short] and not steps[horizons[short]].first_episode[short]
+    assert steps[horizons[short]].observation[short].tolist() != steps[horizons[short] - 1].observation[short].tolist()
+    assert batch.episode_metrics(1 - short)["success"] == 1.0  # the last env's finished episode, not yet reset
+    batch.reset(np.arange(2))  # a finished batch is not reset by the rollout that finished it
+    assert len(list(rollout(batch, lambda _: batch.step_kinematic(), steps=7))) == 7

@@ -8,7 +8,7 @@ from myodex import assets, physics
 from myodex.bench import forearm_position, scripted_grasp
 from myodex.env import ACTION_SIZE, EnvConfig, TrackingBatch
 from myodex.physics import PhysicsConfig
-from myodex.rl.config import apply_overrides
+from myodex.overrides import apply_overrides, override
 from myodex.tasks import resolve_tasks
 
 SHIPPED = PhysicsConfig.myosuite()
@@ -115,7 +115,7 @@ def test_physics_options_are_settable_and_checked():
     assert config.physics == PhysicsConfig(arm_dynamics="myosuite", contact_model="elliptic")
     with pytest.raises(ValueError, match="contact_model must be one of"):
         apply_overrides(EnvConfig(), ["contact_model=sticky"])
-    assert EnvConfig.from_kwargs(object_collision="myosuite").physics.object_collision == "myosuite"
+    assert override(EnvConfig(), {"object_collision": "myosuite"}).physics.object_collision == "myosuite"
 
 
 @pytest.mark.parametrize("collision", ["contact", "myosuite"])

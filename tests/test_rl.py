@@ -1,6 +1,5 @@
 import dataclasses
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -13,7 +12,8 @@ import pytest
 from myodex.env import EnvConfig, TrackingBatch
 from myodex.physics import PhysicsConfig
 from myodex.rl import CheckpointError, ConfigMismatchError, PPOConfig, RunDirectory, TrainConfig, TrainedPolicy, evaluate, train
-from myodex.rl.config import apply_overrides, config_differences
+from myodex.overrides import apply_overrides
+from myodex.rl.config import config_differences
 from myodex.rl.evaluation import MODES
 from myodex.rl.run_dir import METRIC_COLUMNS
 from myodex.tasks import get_task, resolve_tasks
@@ -392,7 +392,7 @@ def test_metrics_of_an_older_run_gain_the_lift_columns(tmp_path):
 
 
 def test_exploration_schedule_caps_the_policy_std(tmp_path):
-    from myodex.rl.checkpoint import TrainedPolicy
+    from myodex.rl.policy import TrainedPolicy
     from myodex.rl.config import log_std_ceiling
 
     ppo = PPOConfig(samples_per_iteration=64, batch_size=32, n_epochs=2, ent_coef=1.0,  # entropy pushes std up
@@ -410,3 +410,16 @@ def test_exploration_schedule_caps_the_policy_std(tmp_path):
     train(_tiny(iterations=4, eval_every=0, checkpoint_every=4, ppo=dataclasses.replace(ppo, final_log_std=None)),
           free, progress=False)
     assert TrainedPolicy.load(free / "checkpoints" / "iter_4.zip").model.policy.log_std.detach().numpy().min() > -1.6
+
+
+def test_inference_normalisation_equals_what_training_fed_the_policy():
+    from myodex.rl.training import make_training_env, observation_stats
+
+    env = make_training_env(_tiny(num_envs=4))
+    env.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        normalised, *_ = env.step(rng.uniform(-1, 1, (4, env.action_space.shape[0])).astype(np.float32))
+        raw = env.get_original_obs()
+        np.testing.assert_allclose(observation_stats(env).normalize(raw), normalised, rtol=1e-5, atol=1e-5)
+    assert np.abs(normalised).max() > 0.1 and not np.allclose(normalised, raw)  # statistics really applied

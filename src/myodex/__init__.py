@@ -16,8 +16,9 @@ __version__ = "0.1.0"
 def make_env(task: str, seed: int | None = None, **config: Any):
     """One gymnasium environment for ``task`` (e.g. ``"airplane-fly1"``); options as in ``EnvConfig``."""
     from myodex.env import EnvConfig, MyoDexEnv
+    from myodex.overrides import override
 
-    return MyoDexEnv(task, EnvConfig.from_kwargs(**config), seed=seed)
+    return MyoDexEnv(task, override(EnvConfig(), config), seed=seed)
 
 
 def make_vec_env(tasks: str | Sequence[str], num_envs: int, seed: int = 0, **config: Any):
@@ -27,9 +28,10 @@ def make_vec_env(tasks: str | Sequence[str], num_envs: int, seed: int = 0, **con
     """
     from myodex.env import EnvConfig, MyoDexVecEnv
     from myodex.env.vec_env import assign_tasks
+    from myodex.overrides import override
     from myodex.tasks import resolve_tasks
 
-    return MyoDexVecEnv(assign_tasks(resolve_tasks(tasks), num_envs), EnvConfig.from_kwargs(**config), seed=seed)
+    return MyoDexVecEnv(assign_tasks(resolve_tasks(tasks), num_envs), override(EnvConfig(), config), seed=seed)
 
 
 def _register_gym_envs() -> None:

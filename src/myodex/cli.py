@@ -37,7 +37,7 @@ def _cmd_bench_env(args: argparse.Namespace) -> int:
     from myodex.bench import compare_physics, measure_env_throughput
     from myodex.env import EnvConfig
     from myodex.physics import PhysicsConfig
-    from myodex.rl.config import apply_overrides
+    from myodex.overrides import apply_overrides
 
     config = apply_overrides(EnvConfig(), args.env)
     if args.compare_physics:
@@ -98,7 +98,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
     from myodex.env import ACTION_SIZE, TrackingBatch
 
     from myodex.env import EnvConfig
-    from myodex.rl.config import apply_overrides
+    from myodex.overrides import apply_overrides
 
     task = _single_task(args.task)
     batch = TrackingBatch([task], apply_overrides(EnvConfig(), args.env), seed=args.seed)
@@ -135,7 +135,7 @@ def _cmd_recipes(args: argparse.Namespace) -> int:
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
-    from myodex.rl.config import apply_overrides
+    from myodex.overrides import apply_overrides
     from myodex.rl.planning import PlanConfig, plan_task
     from myodex.rl.recipes import get_recipe
 
@@ -151,7 +151,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from myodex.rl import TrainConfig
-    from myodex.rl.config import apply_overrides
+    from myodex.overrides import apply_overrides
     from myodex.rl.recipes import get_recipe
 
     recipe = get_recipe(args.recipe)
@@ -190,7 +190,7 @@ def _run_training(config, args: argparse.Namespace) -> int:
 
 def _cmd_finetune(args: argparse.Namespace) -> int:
     from myodex.rl import TrainConfig, TrainedPolicy
-    from myodex.rl.config import apply_overrides
+    from myodex.overrides import apply_overrides
     from myodex.rl.recipes import get_recipe
     from myodex.rl.run_dir import resolve_checkpoint
 
@@ -323,7 +323,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     from myodex.rl import TrainedPolicy, evaluate
     from myodex.tasks import resolve_tasks
 
-    from myodex.rl.config import apply_overrides
+    from myodex.overrides import apply_overrides
 
     policy = TrainedPolicy.load(args.checkpoint)
     tasks = resolve_tasks(args.tasks or policy.train_config.tasks)
@@ -331,7 +331,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     rows = evaluate(policy, tasks, episodes=args.episodes, modes=(mode,), object_position_noise_mm=args.obs_noise_mm,
                     seed=args.seed, env_config=apply_overrides(policy.train_config.env, args.env))
     if args.out:
-        from myodex.rl.checkpoint import write_atomic
+        from myodex.system import write_atomic
 
         write_atomic(Path(args.out), json.dumps(rows, indent=1).encode())
     if args.json:
@@ -349,7 +349,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from myodex.env import TrackingBatch
     from myodex.rl import TrainedPolicy
 
-    from myodex.rl.config import apply_overrides
+    from myodex.overrides import apply_overrides
 
     policy = TrainedPolicy.load(args.checkpoint)
     task = _single_task(args.task)
@@ -449,7 +449,6 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--tasks", help="task, set or comma list (default: the tasks it was trained on)")
     evaluate.add_argument("--episodes", type=int, default=5)
     modes = evaluate.add_mutually_exclusive_group()
-    modes.add_argument("--deterministic", action="store_true", help="mean action (default)")
     modes.add_argument("--stochastic", action="store_true", help="sample from the policy")
     modes.add_argument("--expected", action="store_true",
                        help="noise-free with the expected control under the policy's noise (not the paper's protocol)")

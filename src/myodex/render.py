@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 
 from myodex import physics, rotations
+from myodex.env.rollout import rollout
 from myodex.tasks import CONTROL_DT, Task
 
 GHOST_RGBA = np.array([0.2, 0.9, 0.3, 0.35], dtype=np.float32)
@@ -70,14 +71,12 @@ def record_episode(batch, step, renderer: EpisodeRenderer | None = None) -> tupl
             target_pos, target_quat = batch.target_pose(batch.step_count)
             frames.append(renderer.frame(batch.backend.qpos[0], target_pos[0], target_quat[0]))
 
-    observation = batch.observe()
     snapshot()
-    while True:
-        result = step(observation)
-        observation = result.observation
+    for done in rollout(batch, step):
         snapshot()
-        if result.terminated[0] or result.truncated[0]:
-            return batch.episode_metrics(0), frames
+        if 0 in done.ended:  # the batch is reset only when the next step is asked for
+            break
+    return batch.episode_metrics(0), frames
 
 
 def write_video(frames: list[np.ndarray], path: str | Path, fps: int = round(1 / CONTROL_DT)) -> Path:

@@ -28,8 +28,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from myodex.env.rollout import rollout
 from myodex.env.tracking import NUM_MUSCLES, TrackingBatch
-from myodex.rl.checkpoint import TrainedPolicy
+from myodex.rl.policy import TrainedPolicy
 from myodex.tasks import Task
 
 SIMILARITY_THRESHOLD = 0.8
@@ -40,21 +41,11 @@ def record_activations(policy: TrainedPolicy, task: Task, rollouts: int = 5, det
     """Muscle activations (39 x total steps) of ``rollouts`` full episodes, concatenated in time."""
     batch = TrackingBatch([task] * rollouts, policy.train_config.env, seed=seed)
     rng = np.random.default_rng([seed, 3])
-    running = np.ones(rollouts, dtype=bool)
     traces: list[list[np.ndarray]] = [[] for _ in range(rollouts)]
-    observation = batch.observe()
-    while running.any():
-        result = batch.step(policy.act(observation, deterministic, rng))
+    for done in rollout(batch, lambda observation: batch.step(policy.act(observation, deterministic, rng))):
         activation = batch.backend.act[:, -NUM_MUSCLES:]
-        for i in np.flatnonzero(running):
+        for i in np.flatnonzero(done.first_episode):
             traces[i].append(activation[i].copy())
-        running &= ~(result.terminated | result.truncated)
-        observation = result.observation
-        if not running.any():
-            break
-        if (~running).any():  # finished slots idle at their last frame instead of running past the table
-            batch.reset(np.flatnonzero(~running))
-            observation = batch.observe()
     return np.clip(np.concatenate([np.array(t).T for t in traces], axis=1), 0.0, 1.0)
 
 

@@ -15,12 +15,10 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from myodex.system import usable_cores
+
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _CTRL = mujoco.mjtState.mjSTATE_CTRL
-
-
-def usable_cores() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def default_thread_count() -> int:

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 
@@ -78,24 +77,4 @@ class EnvConfig:
         if self.time_encoding_dims % 2:
             raise ValueError("time_encoding_dims must be even (sin/cos pairs)")
 
-    @classmethod
-    def from_kwargs(cls, **kwargs: Any) -> "EnvConfig":
-        """Build from flat keyword arguments; fields of the nested configs may be given by name
-        (``effort_scale=0``, ``arm_dynamics="myosuite"``) or whole (``reward=RewardConfig(...)``)."""
-        nested = {name: sub for name, sub in _NESTED.items()}
-        env_fields = {f.name for f in dataclasses.fields(cls)}
-        sub_fields = {name: {f.name for f in dataclasses.fields(sub)} for name, sub in nested.items()}
-        valid = env_fields.union(*sub_fields.values())
-        unknown = set(kwargs) - valid
-        if unknown:
-            raise TypeError(f"unknown environment option(s) {sorted(unknown)}; valid: {sorted(valid)}")
-        for name, sub in nested.items():
-            base = kwargs.pop(name, sub())
-            changes = {k: kwargs.pop(k) for k in list(kwargs) if k in sub_fields[name]}
-            kwargs[name] = dataclasses.replace(base, **changes)
-        if "target_lookahead" in kwargs:
-            kwargs["target_lookahead"] = tuple(kwargs["target_lookahead"])
-        return cls(**kwargs)
 
-
-_NESTED = {"reward": RewardConfig, "physics": PhysicsConfig}

@@ -10,6 +10,7 @@ import numpy as np
 from myodex.env.config import EnvConfig
 from myodex.env.tracking import ACTION_SIZE, TrackingBatch
 from myodex.env.vec_env import spaces
+from myodex.overrides import override
 from myodex.tasks import get_task
 
 
@@ -21,7 +22,7 @@ class MyoDexEnv(gym.Env):
     def __init__(self, task: str, config: EnvConfig | None = None, seed: int | None = None, **options: Any):
         if options and config is not None:
             raise TypeError("pass either config= or keyword options, not both")
-        config = config or EnvConfig.from_kwargs(**options)
+        config = config or override(EnvConfig(), options)
         self.task = get_task(task)
         self.batch = TrackingBatch([self.task], config, seed)
         self.observation_space, self.action_space = spaces(self.batch)

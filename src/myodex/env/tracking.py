@@ -8,7 +8,7 @@ batch. ``MyoDexVecEnv`` (stable-baselines3) and ``MyoDexEnv`` (gymnasium) are th
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import mujoco
 import numpy as np
@@ -27,6 +27,16 @@ ACTION_SIZE = NUM_ARM + NUM_MUSCLES
 WRIST_BODY = "lunate"  # myosuite's wrist reference for the hand-object distance
 OFF_TABLE_HEIGHT = 0.01  # m above its start height from which the object counts as off the table
 EXPECTATION_NODES = 16  # Gauss-Hermite nodes per action dimension for expected_controls
+
+
+class Geometry(NamedTuple):
+    """Where the object is and where it should be, per env (positions in the reference frame)."""
+
+    object_pos: np.ndarray  # (N, 3)
+    object_quat: np.ndarray  # (N, 4)
+    hand_to_object: np.ndarray  # (N, 3) object COM minus wrist COM
+    target_pos: np.ndarray  # (N, lookahead, 3)
+    target_quat: np.ndarray  # (N, lookahead, 4)
 
 
 @dataclass
@@ -187,7 +197,7 @@ class TrackingBatch:
 
     def reseed(self, seed: int | None) -> None:
         self._rngs = [np.random.default_rng(None if seed is None else seed + i) for i in range(self.num_envs)]
-        self._noise_rng = np.random.default_rng(None if seed is None else [seed, self.num_envs])
+        self._noise_rngs = [np.random.default_rng(None if seed is None else [seed + i, 1]) for i in range(self.num_envs)]
 
     def controls(self, actions: np.ndarray) -> np.ndarray:
         """Map actions in [-1, 1] to MuJoCo controls: shoulder position targets and muscle excitations."""
@@ -241,7 +251,7 @@ class TrackingBatch:
         steps = np.minimum(steps, self._target_pos.shape[1] - 1)
         return self._target_pos[self.task_index, steps], self._target_quat[self.task_index, steps]
 
-    def geometry(self):
+    def geometry(self) -> Geometry:
         """Object pose (reference frame), hand-to-object vector and the looked-ahead targets."""
         qpos = self.backend.qpos
         pos, rot = self._object.pose(qpos)
@@ -250,22 +260,32 @@ class TrackingBatch:
         steps = self.step_count[:, None] + self._lookahead[None, :]
         target_pos = self._target_pos[self.task_index[:, None], steps]
         target_quat = self._target_quat[self.task_index[:, None], steps]
-        return pos - self._object_rest, rotations.from_matrix(rot), hand_to_object, target_pos, target_quat
+        return Geometry(pos - self._object_rest, rotations.from_matrix(rot), hand_to_object, target_pos, target_quat)
 
-    def observe(self) -> np.ndarray:
-        self._last_observation = self._observation(*self.geometry())
+    def observe(self, env_ids: np.ndarray | None = None) -> np.ndarray:
+        """The observation of every env. With ``env_ids`` (after a partial reset) only those rows are
+        recomputed: the others keep theirs, and with it their observation-noise draws."""
+        if env_ids is None:
+            self._last_observation = self._observation(self.geometry(), np.arange(self.num_envs))
+        else:
+            env_ids = np.asarray(env_ids, dtype=int)
+            self._last_observation[env_ids] = self._observation(self.geometry(), env_ids)[env_ids]
         return self._last_observation
 
-    def _observation(self, object_pos, object_quat, hand_to_object, target_pos, target_quat) -> np.ndarray:
+    def _observation(self, geometry: Geometry, noisy_envs: np.ndarray) -> np.ndarray:
         """The policy's view. Observation noise shifts the sensed object position, so every feature
         derived from it (object position, hand-to-object, target errors) moves consistently; reward
-        and metrics always use the true state."""
+        and metrics always use the true state. Each env in ``noisy_envs`` draws its noise from its own
+        stream, so its noise does not depend on its neighbours'."""
+        object_pos, hand_to_object = geometry.object_pos, geometry.hand_to_object
         if self.config.object_position_noise > 0:
-            noise = self._noise_rng.normal(0.0, self.config.object_position_noise, object_pos.shape)
+            noise = np.zeros_like(object_pos)
+            for i in noisy_envs:
+                noise[i] = self._noise_rngs[i].normal(0.0, self.config.object_position_noise, 3)
             object_pos, hand_to_object = object_pos + noise, hand_to_object + noise
         return build_observation(
-            self.layout, self.backend.qpos, self.backend.qvel, object_pos, object_quat, hand_to_object,
-            target_pos, target_quat, self.step_count, self.backend.act[:, -NUM_MUSCLES:],
+            self.layout, self.backend.qpos, self.backend.qvel, object_pos, geometry.object_quat, hand_to_object,
+            geometry.target_pos, geometry.target_quat, self.step_count, self.backend.act[:, -NUM_MUSCLES:],
         )
 
     # ------------------------------------------------------------------ stepping
@@ -289,7 +309,8 @@ class TrackingBatch:
 
     def _advance(self, failed: np.ndarray, hand_rule: bool = True) -> StepResult:
         self.step_count += 1
-        object_pos, object_quat, hand_to_object, target_pos, target_quat = self.geometry()
+        geometry = self.geometry()
+        object_pos, object_quat, hand_to_object = geometry.object_pos, geometry.object_quat, geometry.hand_to_object
         tgt_pos, tgt_quat = self.target_pose(self.step_count)
         position_error = np.linalg.norm(object_pos - tgt_pos, axis=1)
         orientation_error = rotations.angle_between(object_quat, tgt_quat)
@@ -328,7 +349,7 @@ class TrackingBatch:
             self._term_sums.setdefault(name, np.zeros(self.num_envs))
             self._term_sums[name] += value
 
-        observation = self._observation(object_pos, object_quat, hand_to_object, target_pos, target_quat)
+        observation = self._observation(geometry, np.arange(self.num_envs))
         # A failed simulation's state is garbage: its episode ends on the last finite observation.
         observation[failed] = self._last_observation[failed]
         self._last_observation = observation

@@ -43,7 +43,6 @@ class MyoDexVecEnv(VecEnv):
         self.env_tasks = list(env_tasks)
         self._actions: np.ndarray | None = None
         self._episode_start = np.full(self.num_envs, time.perf_counter())
-        self.last_reward_terms: dict[str, np.ndarray] = {}
 
     def reset(self) -> VecEnvObs:
         self.batch.reset(np.arange(self.num_envs))
@@ -58,7 +57,6 @@ class MyoDexVecEnv(VecEnv):
             raise RuntimeError("step_wait() called without step_async()")
         result = self.batch.step(np.asarray(self._actions).reshape(self.num_envs, ACTION_SIZE))
         self._actions = None
-        self.last_reward_terms = result.terms
         done = result.terminated | result.truncated
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         observation = result.observation
@@ -76,7 +74,7 @@ class MyoDexVecEnv(VecEnv):
                 }
             self.batch.reset(done_ids)
             self._episode_start[done_ids] = now
-            observation = self.batch.observe()
+            observation = self.batch.observe(done_ids)
         return observation, result.reward.astype(np.float32), done, infos
 
     def close(self) -> None:

@@ -11,10 +11,11 @@ from typing import Any
 import numpy as np
 
 from myodex.experiments.runner import plan_status, read_manifest
+from myodex.env.config import EnvConfig
 from myodex.experiments.specs import PAPER_FINETUNE, PAPER_MILESTONES, SPECS, Comparison, Plan, plan_experiment
 from myodex.rl.run_dir import RunDirectory
 
-SOLVED_AT = 0.8
+SOLVED_AT = EnvConfig().solved_success
 
 
 def iterations_to_solve(rows: list[dict[str, Any]], threshold: float = SOLVED_AT, mode: str = "deterministic") -> int | None:

@@ -22,9 +22,8 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Callable
 
-from myodex.env.backend import usable_cores
 from myodex.experiments.specs import Plan, Run
-from myodex.rl.checkpoint import write_atomic
+from myodex.system import usable_cores, write_atomic
 
 MANIFEST = "experiment.json"
 STATES = ("done", "running", "failed", "blocked", "pending")

@@ -8,7 +8,7 @@ import importlib
 
 _EXPORTS = {
     "CheckpointError": "myodex.rl.checkpoint",
-    "TrainedPolicy": "myodex.rl.checkpoint",
+    "TrainedPolicy": "myodex.rl.policy",
     "PPOConfig": "myodex.rl.config",
     "TrainConfig": "myodex.rl.config",
     "evaluate": "myodex.rl.evaluation",

@@ -1,5 +1,5 @@
 """Checkpoints: one zip holding the SB3 model (policy + optimizer), the observation-normalisation
-statistics and a JSON header, written atomically; and ``TrainedPolicy``, the inference view of one.
+statistics and a JSON header, written atomically (``myodex.rl.policy.TrainedPolicy`` acts from one).
 
 Layout of ``iter_<N>.zip``::
 
@@ -12,13 +12,14 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from myodex.system import write_atomic
 
 FORMAT = "myodex-checkpoint-1"
 
@@ -40,22 +41,6 @@ class ObservationStats:
             return np.asarray(observation, dtype=np.float32)
         scaled = (observation - self.mean) / np.sqrt(self.var + 1e-8)
         return np.clip(scaled, -self.clip, self.clip).astype(np.float32)
-
-
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write-then-rename in the same folder, fsynced: a kill leaves the old file or the new one."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as handle:
-        handle.write(data)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
-    directory = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(directory)
-    finally:
-        os.close(directory)
 
 
 def save_checkpoint(path: Path, model, stats: ObservationStats, header: dict[str, Any]) -> None:
@@ -107,47 +92,3 @@ def read_checkpoint(path: str | Path, env=None):
         raise CheckpointError(f"{path}: normalisation statistics {stats.mean.shape} do not match the policy's "
                               f"observation {model.observation_space.shape}")
     return model, stats, header
-
-
-class TrainedPolicy:
-    """A checkpoint ready to act: normalises observations and samples or takes the mean action.
-
-    Stochastic actions are drawn with this object's own numpy generator, so evaluation is
-    reproducible and never disturbs the training process's global torch random state.
-    """
-
-    def __init__(self, model, stats: ObservationStats, header: dict[str, Any], path: Path | None = None):
-        self.model, self.stats, self.header, self.path = model, stats, header, path
-
-    @classmethod
-    def load(cls, path: str | Path) -> "TrainedPolicy":
-        from myodex.rl.run_dir import resolve_checkpoint
-
-        path = resolve_checkpoint(path)
-        return cls(*read_checkpoint(path), path=path)
-
-    @property
-    def train_config(self):
-        from myodex.rl.config import TrainConfig
-
-        return TrainConfig.from_dict(self.header["config"])
-
-    @property
-    def iteration(self) -> int:
-        return int(self.header["iteration"])
-
-    def distribution(self, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Mean and standard deviation of the (unsquashed) Gaussian policy for a batch."""
-        import torch
-
-        obs = torch.as_tensor(self.stats.normalize(observation))
-        with torch.no_grad():
-            distribution = self.model.policy.get_distribution(obs).distribution
-            return distribution.mean.numpy(), distribution.stddev.numpy()
-
-    def act(self, observation: np.ndarray, deterministic: bool | np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Actions for a batch; ``deterministic`` may be one flag or one per row."""
-        mean, std = self.distribution(observation)
-        sample = mean + std * rng.standard_normal(mean.shape).astype(np.float32)
-        mask = np.broadcast_to(np.asarray(deterministic, dtype=bool), mean.shape[:1])
-        return np.clip(np.where(mask[:, None], mean, sample), -1.0, 1.0)

@@ -7,7 +7,7 @@ import dataclasses
 import json
 import typing
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 from myodex import __version__
 from myodex.env.config import EnvConfig, RewardConfig
@@ -128,70 +128,6 @@ def config_differences(stored: dict[str, Any], current: dict[str, Any]) -> list[
     """Dotted keys whose values differ (JSON round trip first, so tuples compare equal to lists)."""
     a, b = _flatten(json.loads(json.dumps(stored))), _flatten(json.loads(json.dumps(current)))
     return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k) and k not in RESUMABLE_KEYS)
-
-
-def apply_overrides(config: Any, assignments: Sequence[str]) -> Any:
-    """``["learning_rate=3e-4", "policy_layers=512,256"]`` applied to a dataclass, values parsed by field type.
-
-    Fields of nested dataclasses take a dotted key (``physics.arm_dynamics=myosuite``) or, where the
-    name is unambiguous, the bare field name (``arm_dynamics=myosuite``, ``effort_scale=0``)."""
-    paths = _field_paths(config)
-    by_name: dict[str, list[tuple[str, ...]]] = {}
-    for path in paths:
-        by_name.setdefault(path[-1], []).append(path)
-    changes: dict[tuple[str, ...], Any] = {}
-    for assignment in assignments:
-        key, sep, text = assignment.partition("=")
-        key = key.strip().replace("-", "_")
-        matches = [tuple(key.split("."))] if "." in key else by_name.get(key, [])
-        path = matches[0] if len(matches) == 1 else None
-        if not sep or path not in paths:
-            raise ValueError(
-                f"bad override {assignment!r} for {type(config).__name__}: expected KEY=VALUE with KEY one of "
-                f"{sorted('.'.join(p) for p in paths)} (nested fields also by their bare name where unambiguous)"
-            )
-        changes[path] = _parse(paths[path], text.strip(), key)
-    return _replace_paths(config, changes)
-
-
-def _field_paths(config: Any, prefix: tuple[str, ...] = ()) -> dict[tuple[str, ...], Any]:
-    """Every leaf field of a (nested) dataclass instance, as a path -> type hint."""
-    hints = typing.get_type_hints(type(config))
-    out: dict[tuple[str, ...], Any] = {}
-    for f in dataclasses.fields(config):
-        value = getattr(config, f.name)
-        if dataclasses.is_dataclass(value):
-            out.update(_field_paths(value, prefix + (f.name,)))
-        else:
-            out[prefix + (f.name,)] = hints[f.name]
-    return out
-
-
-def _replace_paths(config: Any, changes: dict[tuple[str, ...], Any]) -> Any:
-    """All changes at once per dataclass, so validation sees the final combination of values."""
-    direct = {path[0]: value for path, value in changes.items() if len(path) == 1}
-    for name in {path[0] for path in changes if len(path) > 1}:
-        inner = {path[1:]: value for path, value in changes.items() if len(path) > 1 and path[0] == name}
-        direct[name] = _replace_paths(getattr(config, name), inner)
-    return dataclasses.replace(config, **direct)
-
-
-def _parse(hint: Any, text: str, key: str) -> Any:
-    origin, args = typing.get_origin(hint), typing.get_args(hint)
-    if origin is tuple:
-        return tuple(_parse(args[0], part, key) for part in text.split(",") if part.strip())
-    if type(None) in args:  # Optional[X]
-        return None if text.lower() in ("none", "null", "") else _parse(next(a for a in args if a is not type(None)), text, key)
-    if hint is bool:
-        if text.lower() not in ("true", "false", "1", "0", "yes", "no"):
-            raise ValueError(f"{key} expects true/false, got {text!r}")
-        return text.lower() in ("true", "1", "yes")
-    if hint in (int, float):
-        try:
-            return hint(text)
-        except ValueError:
-            raise ValueError(f"{key} expects {hint.__name__}, got {text!r}") from None
-    return text
 
 
 def _build(cls, values: dict[str, Any]):

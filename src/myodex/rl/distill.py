@@ -28,11 +28,14 @@ import numpy as np
 import torch
 
 from myodex import __version__
+from myodex.env.rollout import rollout
 from myodex.env.tracking import TrackingBatch
 from myodex.env.vec_env import assign_tasks
-from myodex.rl.checkpoint import ObservationStats, TrainedPolicy, save_checkpoint, write_atomic
+from myodex.rl.checkpoint import ObservationStats, save_checkpoint
+from myodex.rl.policy import TrainedPolicy
+from myodex.system import write_atomic
 from myodex.rl.config import TrainConfig
-from myodex.rl.evaluation import evaluate
+from myodex.rl.evaluation import EVAL_SEED_OFFSET, evaluate
 from myodex.rl.run_dir import RunDirectory, resolve_checkpoint
 from myodex.rl.training import build_model, make_training_env
 from myodex.tasks import resolve_tasks
@@ -68,17 +71,16 @@ def collect(policy: TrainedPolicy, samples: int, num_envs: int, seed: int, progr
     observations = np.empty((steps * batch.num_envs, batch.layout.size), dtype=np.float32)
     actions = np.empty((steps * batch.num_envs, policy.model.action_space.shape[0]), dtype=np.float32)
     task_ids = np.tile(batch.task_index, steps)
-    observation = batch.observe()
-    for k in range(steps):
+    labels: list[np.ndarray] = []
+
+    def step(observation: np.ndarray):
         mean, std = policy.distribution(observation)
+        labels.append(np.clip(mean, -1.0, 1.0))
+        return batch.step(np.clip(mean + std * rng.standard_normal(mean.shape), -1.0, 1.0))
+
+    for k, done in enumerate(rollout(batch, step, steps=steps)):
         rows = slice(k * batch.num_envs, (k + 1) * batch.num_envs)
-        observations[rows], actions[rows] = observation, np.clip(mean, -1.0, 1.0)
-        result = batch.step(np.clip(mean + std * rng.standard_normal(mean.shape), -1.0, 1.0))
-        observation = result.observation
-        ended = np.flatnonzero(result.terminated | result.truncated)
-        if ended.size:
-            batch.reset(ended)
-            observation = batch.observe()
+        observations[rows], actions[rows] = done.observation, labels.pop()
         if progress is not None:
             progress.update(batch.num_envs)
     names = np.array([t.name for t in batch.unique_tasks])
@@ -166,7 +168,7 @@ def distill(config: DistillConfig, run_dir: str | Path, progress: bool = True) -
     save_checkpoint(run.checkpoint_path(0), model, stats, header)
     run.mark_latest(0, keep=1, milestones=())
     student = TrainedPolicy.load(run.checkpoint_path(0))
-    rows = evaluate(student, resolve_tasks(student_config.tasks), episodes=config.eval_episodes, seed=config.seed + 10_000)
+    rows = evaluate(student, resolve_tasks(student_config.tasks), episodes=config.eval_episodes, seed=config.seed + EVAL_SEED_OFFSET)
     for row in rows:
         row.update(iteration=0, samples=0, wall_time_s=round(time.perf_counter() - started, 2))
     run.truncate_metrics(-1)

@@ -9,11 +9,13 @@ from typing import Any, Sequence
 import numpy as np
 
 from myodex.env.config import EnvConfig
+from myodex.env.rollout import rollout
 from myodex.env.tracking import TrackingBatch
-from myodex.rl.checkpoint import TrainedPolicy
+from myodex.rl.policy import TrainedPolicy
 from myodex.tasks import Task
 
 MODES = ("deterministic", "stochastic", "expected")  # expected: the policy's expected control, noise-free
+EVAL_SEED_OFFSET = 10_000  # evaluation episodes during training use their own fixed seed, the same every time
 AVERAGED = ("success", "object_error", "orientation_error", "return", "episode_length", "max_lift",
             "steps_off_table", "lifted_success")
 
@@ -23,7 +25,7 @@ def evaluate(
     tasks: Sequence[Task],
     episodes: int = 5,
     modes: Sequence[str] = MODES,
-    object_position_noise_mm: float = 0.0,
+    object_position_noise_mm: float = 0.0,  # replaces the env config's: the paper evaluates without
     seed: int = 0,
     env_config: EnvConfig | None = None,
 ) -> list[dict[str, Any]]:
@@ -55,25 +57,20 @@ def evaluate(
                          f"this environment configuration gives {batch.layout.size}")
     mode_of = np.array([mode for mode, _ in slots])
     rng = np.random.default_rng([seed, 1])
-    finished: list[dict[str, Any] | None] = [None] * len(slots)
-    observation = batch.observe()
-    while any(m is None for m in finished):
+    expected = mode_of == "expected"
+
+    def step(observation: np.ndarray):
         mean, std = policy.distribution(observation)
         sample = mean + std * rng.standard_normal(mean.shape).astype(np.float32)
-        actions = np.clip(np.where((mode_of == "stochastic")[:, None], sample, mean), -1.0, 1.0)
-        controls = batch.controls(actions)
-        expected = mode_of == "expected"
+        controls = batch.controls(np.clip(np.where((mode_of == "stochastic")[:, None], sample, mean), -1.0, 1.0))
         if expected.any():
             controls[expected] = batch.expected_controls(mean, std)[expected]
-        result = batch.step_controls(controls)
-        ended = np.flatnonzero(result.terminated | result.truncated)
-        for i in ended:
-            if finished[i] is None:
-                finished[i] = batch.episode_metrics(i)
-        observation = result.observation
-        if ended.size:  # keeps finished slots inside their reference tables; their results are kept
-            batch.reset(ended)
-            observation = batch.observe()
+        return batch.step_controls(controls)
+
+    finished: list[dict[str, Any]] = [{}] * len(slots)
+    for done in rollout(batch, step):
+        for i in done.ended[done.first_episode[done.ended]]:
+            finished[i] = batch.episode_metrics(i)
     rows = []
     for mode in modes:
         for task in tasks:

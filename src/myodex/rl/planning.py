@@ -10,9 +10,10 @@ with the reference, from t = 0 at the pre-grasp, as the paper evaluates.
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import json
 import time
-import dataclasses
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -20,6 +21,7 @@ import numpy as np
 
 from myodex.env.config import EnvConfig
 from myodex.env.muscle_hold import closing_actuators
+from myodex.env.rollout import rollout
 from myodex.env.tracking import ACTION_SIZE, NUM_ARM, TrackingBatch
 from myodex.tasks import CONTROL_DT, Task
 
@@ -85,29 +87,30 @@ def _expand(knots: np.ndarray, horizon: int) -> np.ndarray:
     return knots[:, lower] * (1 - fraction) + knots[:, upper] * fraction
 
 
-def rollout(batch: TrackingBatch, actions: np.ndarray, config: PlanConfig) -> tuple[np.ndarray, list[dict]]:
+def score_sequences(batch: TrackingBatch, actions: np.ndarray, config: PlanConfig) -> tuple[np.ndarray, list[dict]]:
     """Score (P,) and episode metrics of each env of ``batch`` playing its own (horizon, 45) sequence."""
     batch.reset(np.arange(batch.num_envs))
     horizon = actions.shape[1]
     score = np.zeros(batch.num_envs)
-    alive = np.ones(batch.num_envs, dtype=bool)
-    metrics: list[dict | None] = [None] * batch.num_envs
+    metrics: list[dict] = [{}] * batch.num_envs
     lift_threshold = batch._lift_threshold
     start_height = batch._start_height
-    for t in range(horizon):
-        result = batch.step(actions[:, t])
-        object_pos, *_ = batch.geometry()
+    next_step = itertools.count()
+    for t, done in enumerate(rollout(batch, lambda _: batch.step(actions[:, next(next_step)]), steps=horizon)):
+        live = done.first_episode
+        object_pos = batch.geometry().object_pos
         target, _ = batch.target_pose(batch.step_count)
         error = np.linalg.norm(object_pos - target, axis=1)
         lifted = target[:, 2] >= lift_threshold
         reached = np.clip((object_pos[:, 2] - start_height) / np.maximum(target[:, 2] - start_height, 1e-6), 0.0, 1.0)
-        step_score = (result.reward + config.success_bonus * (error < batch.config.success_distance)
+        step_score = (done.result.reward + config.success_bonus * (error < batch.config.success_distance)
                       + config.lift_bonus * lifted * reached)
-        score += np.where(alive, step_score, 0.0)
-        ended = alive & (result.terminated | result.truncated | (t == horizon - 1))
-        for i in np.flatnonzero(ended):
+        score += np.where(live, step_score, 0.0)
+        ended = done.ended if t < horizon - 1 else np.arange(batch.num_envs)
+        for i in ended[live[ended]]:
             metrics[i] = batch.episode_metrics(i)
-        alive &= ~ended
+        if not live.any():
+            break
     return score, metrics
 
 
@@ -130,7 +133,7 @@ def plan_task(task: Task, env: EnvConfig | None = None, config: PlanConfig = Pla
         knots = np.clip(mean + std * rng.standard_normal((config.population,) + mean.shape), -1.0, 1.0)
         knots[0] = mean  # the current mean is always evaluated
         actions = _expand(knots, horizon)
-        score, metrics = rollout(batch, actions, config)
+        score, metrics = score_sequences(batch, actions, config)
         order = np.argsort(score)[::-1]
         if score[order[0]] > best_score:
             best_score, best_actions, best_metrics = float(score[order[0]]), actions[order[0]], metrics[order[0]]

@@ -11,7 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from myodex.env.config import EnvConfig
-from myodex.rl.config import PPOConfig, apply_overrides
+from myodex.overrides import apply_overrides
+from myodex.rl.config import PPOConfig
 
 MYOSUITE_SCENE = ("arm_dynamics=myosuite", "contact_model=myosuite", "object_collision=myosuite", "pregrasp=shipped")
 

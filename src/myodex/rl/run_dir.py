@@ -21,7 +21,8 @@ import re
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
-from myodex.rl.checkpoint import CheckpointError, write_atomic
+from myodex.rl.checkpoint import CheckpointError
+from myodex.system import write_atomic
 
 REQUIRED_COLUMNS = (
     "iteration", "samples", "task", "mode", "success", "object_error", "orientation_error", "solved",

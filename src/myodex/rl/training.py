@@ -26,14 +26,14 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecNormalize
 
 from myodex.env.vec_env import MyoDexVecEnv, assign_tasks
-from myodex.rl.checkpoint import ObservationStats, TrainedPolicy, read_checkpoint, save_checkpoint
+from myodex.rl.checkpoint import ObservationStats, read_checkpoint, save_checkpoint
 from myodex.rl.config import PPOConfig, TrainConfig, log_std_ceiling
-from myodex.rl.evaluation import MODES, evaluate
+from myodex.rl.evaluation import EVAL_SEED_OFFSET, MODES, evaluate
+from myodex.rl.policy import TrainedPolicy
 from myodex.rl.run_dir import RunDirectory
 from myodex.tasks import resolve_tasks
 
 _ACTIVATION = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU}
-EVAL_SEED_OFFSET = 10_000  # evaluation episodes use their own fixed seed, the same at every evaluation
 
 
 @dataclass

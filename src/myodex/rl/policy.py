@@ -1,0 +1,53 @@
+"""``TrainedPolicy``: the one inference interface to a checkpoint, used by evaluation, rendering,
+synergy analysis, distillation and fine-tuning. Observations are normalised with the statistics
+training used (``ObservationStats.normalize``, tested equal to SB3's ``VecNormalize``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from myodex.rl.checkpoint import ObservationStats, read_checkpoint
+from myodex.rl.config import TrainConfig
+from myodex.rl.run_dir import resolve_checkpoint
+
+
+class TrainedPolicy:
+    """A checkpoint ready to act: normalises observations and samples or takes the mean action.
+
+    Stochastic actions are drawn with this object's own numpy generator, so evaluation is
+    reproducible and never disturbs the training process's global torch random state.
+    """
+
+    def __init__(self, model, stats: ObservationStats, header: dict[str, Any], path: Path | None = None):
+        self.model, self.stats, self.header, self.path = model, stats, header, path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "TrainedPolicy":
+        path = resolve_checkpoint(path)
+        return cls(*read_checkpoint(path), path=path)
+
+    @property
+    def train_config(self):
+        return TrainConfig.from_dict(self.header["config"])
+
+    @property
+    def iteration(self) -> int:
+        return int(self.header["iteration"])
+
+    def distribution(self, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and standard deviation of the (unsquashed) Gaussian policy for a batch."""
+        obs = torch.as_tensor(self.stats.normalize(observation))
+        with torch.no_grad():
+            distribution = self.model.policy.get_distribution(obs).distribution
+            return distribution.mean.numpy(), distribution.stddev.numpy()
+
+    def act(self, observation: np.ndarray, deterministic: bool | np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Actions for a batch; ``deterministic`` may be one flag or one per row."""
+        mean, std = self.distribution(observation)
+        sample = mean + std * rng.standard_normal(mean.shape).astype(np.float32)
+        mask = np.broadcast_to(np.asarray(deterministic, dtype=bool), mean.shape[:1])
+        return np.clip(np.where(mask[:, None], mean, sample), -1.0, 1.0)
