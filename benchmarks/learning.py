@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from myodex.experiments.jobs import TrainJob
 from myodex.experiments.runner import run_plan
 from myodex.experiments.specs import Plan, Run
 from myodex.rl.recipes import get_recipe
@@ -37,10 +38,9 @@ def plan(recipes, tasks, seeds, samples: int, eval_every: int) -> Plan:
     for recipe in recipes:
         for task in tasks:
             for seed in seeds:
-                runs.add(Run(run_name(recipe, task, seed), (
-                    "train", "--tasks", task, "--recipe", recipe, "--seed", str(seed), "--samples", str(samples),
-                    "--eval-every", str(eval_every), "--checkpoint-every", str(eval_every), "--eval-episodes", "5",
-                    "--no-progress")))
+                config = get_recipe(recipe).train_config(task, samples=samples, seed=seed, eval_every=eval_every,
+                                                         checkpoint_every=eval_every, eval_episodes=5)
+                runs.add(Run(run_name(recipe, task, seed), TrainJob(config)))
     return runs
 
 

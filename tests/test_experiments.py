@@ -8,6 +8,7 @@ from myodex.experiments.report import iterations_to_solve, write_report
 from myodex.experiments.runner import plan_status, run_plan, run_status
 from myodex.experiments.specs import SPECS, Plan, Run, plan_experiment
 from myodex.tasks import UnknownTaskError
+from pngcheck import LINE_COLOURS, blended_pixels, read_png
 
 
 @pytest.mark.parametrize("name", sorted(SPECS))
@@ -29,9 +30,11 @@ def test_transfer_spec_shape_and_scaling():
     learners = plan.comparisons[0].learners
     assert set(learners) == {"expert", "student", "myodex"} and all(len(v) == 43 for v in learners.values())
     student = next(r for r in plan.runs if r.name == "student-myodex14")
-    assert len(student.deps) == 14 and "20000" in student.args  # 1M samples per expert x 0.02
+    assert len(student.deps) == 14 and student.job.config.samples_per_expert == 20000  # 1M per expert x 0.02
+    assert student.job.config.experts == student.deps
     finetune = next(r for r in plan.runs if r.name == "ft-myodex-" + plan.tasks[0])
-    assert finetune.deps == ("prior-myodex14",) and "250" in finetune.args
+    assert finetune.deps == ("prior-myodex14",) and finetune.job.iterations == 250
+    assert finetune.job.prior == "prior-myodex14" and finetune.job.task == plan.tasks[0]
     subset = plan_experiment("transfer", scale=0.02, tasks="mouse-lift,duck-lift")
     assert subset.tasks == ["mouse-lift", "duck-lift"] and len(subset.runs) == 14 + 1 + 1 + 3 * 2
 
@@ -39,8 +42,8 @@ def test_transfer_spec_shape_and_scaling():
 def test_checkpoint_spec_finetunes_from_each_kept_checkpoint():
     plan = plan_experiment("checkpoints", scale=0.01, tasks="mouse-lift")
     prior = next(r for r in plan.runs if r.name == "prior-myodex14-long")
-    assert prior.args[prior.args.index("--checkpoint-at") + 1] == "25,75,125,375"
-    sources = sorted(r.args[r.args.index("--prior") + 1] for r in plan.runs if r.args[0] == "finetune")
+    assert prior.job.config.checkpoint_at == (25, 75, 125, 375) and prior.job.config.iterations == 375
+    sources = sorted(r.job.prior for r in plan.runs if r.job.kind == "finetune")
     assert sources == [f"prior-myodex14-long/checkpoints/iter_{i}.zip" for i in (125, 25, 375, 75)]
 
 
@@ -64,8 +67,14 @@ def _check_smoke(root, tmp_path):
     text = report.read_text()
     for section in ("## transfer", "## zero-shot", "## robustness", "| expert |", "| student |", "| myodex |", "0.89 ± 0.25"):
         assert section in text
-    assert (tmp_path / "report" / "fig1_transfer_curves.png").stat().st_size > 10_000
-    assert (tmp_path / "report" / "success_vs_noise.png").exists()
+    # figure 1: success and object error of each learner (one line colour each) in both panels
+    curves = read_png(tmp_path / "report" / "fig1_transfer_curves.png", (1210, 440))  # 11 x 4 in at 110 dpi
+    for colour, learner in zip(LINE_COLOURS, ("expert", "student", "myodex")):
+        drawn = blended_pixels(curves, colour)
+        half = drawn.shape[1] // 2
+        assert drawn[:, :half].sum() > 150 and drawn[:, half:].sum() > 150, learner
+    noise = read_png(tmp_path / "report" / "success_vs_noise.png", (550, 385))  # 5 x 3.5 in at 110 dpi
+    assert blended_pixels(noise, LINE_COLOURS[0]).sum() > 150  # mean success over the noise levels
     student = json.loads((root / "student-cylindersmall-lift+phone-lift" / "config.json").read_text())
     assert student["distill"]["samples_per_expert"] == 1000
 
@@ -88,7 +97,9 @@ def test_smoke_pipeline_local_pool_then_rerun_is_idempotent(tmp_path):
     write_outputs(analyse([("prior", prior, resolve_tasks("cylindersmall-lift,phone-lift"))], rollouts=1,
                           max_synergies=3, similarity_synergies=2, seeds=1), root / "synergy")
     text = write_report(root, tmp_path / "report2").read_text()
-    assert "## muscle synergies (synergy)" in text and (tmp_path / "report2" / "synergy0_vaf.png").exists()
+    assert "## muscle synergies (synergy)" in text and "![vaf](synergy0_vaf.png)" in text
+    # the report shows the analysis' own figure
+    assert (tmp_path / "report2" / "synergy0_vaf.png").read_bytes() == (root / "synergy" / "vaf.png").read_bytes()
 
 
 def test_smoke_pipeline_on_ray_local(tmp_path):
@@ -104,22 +115,33 @@ def test_smoke_pipeline_on_ray_local(tmp_path):
     _check_smoke(root, tmp_path)
 
 
+def _tiny_train_job(task="mouse-lift"):
+    from myodex.experiments.jobs import TrainJob
+    from myodex.rl.recipes import get_recipe
+
+    return TrainJob(get_recipe("paper").train_config(task, iterations=1, ppo=("samples_per_iteration=64", "batch_size=32"),
+                                                     num_envs=4, eval_episodes=1, eval_every=0))
+
+
 def test_a_failed_run_blocks_its_dependents_only(tmp_path):
+    from myodex.experiments.jobs import EvalJob
+
     plan = Plan("custom", 1.0, ["mouse-lift"], runs=[
-        Run("broken", ("eval", "missing.zip", "--out", "broken/eval.json")),
-        Run("after-broken", ("tasks", "--set", "myodex6"), ("broken",)),
-        Run("independent", ("tasks", "--set", "myodex6")),
+        Run("broken", EvalJob("missing.zip", out="broken/eval.json")),
+        Run("after-broken", EvalJob("broken"), ("broken",)),
+        Run("independent", _tiny_train_job()),
     ])
     messages = []
     states = run_plan(plan, tmp_path, workers=2, log=messages.append)
     assert states == {"broken": "failed", "after-broken": "blocked", "independent": "done"}
     failure = next(m for m in messages if m.startswith("FAILED"))
     assert "broken/log.txt" in failure and "missing.zip: no such checkpoint" in failure
-    assert "banana-pass1" in (tmp_path / "independent" / "log.txt").read_text()
+    assert "mouse-lift" in (tmp_path / "independent" / "log.txt").read_text()
+    assert json.loads((tmp_path / "independent" / "run.json").read_text())["kind"] == "train"
 
 
 def test_an_interrupted_run_is_pending_again(tmp_path):
-    run = Run("r", ("tasks",))
+    run = Run("r", _tiny_train_job())
     (tmp_path / "r").mkdir()
     status = {"state": "running", "host": socket.gethostname(), "pid": os.getpid()}
     (tmp_path / "r" / "status.json").write_text(json.dumps(status))
@@ -136,6 +158,6 @@ def test_a_launcher_error_fails_that_run_with_its_message(tmp_path, monkeypatch)
 
     monkeypatch.setattr(runner, "execute", broken)
     messages = []
-    plan = Plan("custom", 1.0, [], runs=[Run("a", ("tasks",))])
+    plan = Plan("custom", 1.0, [], runs=[Run("a", _tiny_train_job())])
     assert run_plan(plan, tmp_path, log=messages.append) == {"a": "failed"}
     assert any("launcher error: OSError: no such interpreter" in m for m in messages)

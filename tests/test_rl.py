@@ -249,7 +249,8 @@ def test_deterministic_episodes_repeat_exactly_so_they_run_once(trained_run):
 
 
 def test_distilled_student_imitates_its_experts_and_is_an_ordinary_checkpoint(trained_run, tmp_path):
-    from myodex.rl.distill import DistillConfig, distill
+    from myodex.rl.config import DistillConfig
+    from myodex.rl.distill import distill
 
     config = DistillConfig(experts=(str(trained_run),), samples_per_expert=400, epochs=3, num_envs=8, eval_episodes=1)
     result = distill(config, tmp_path / "student", progress=False)
@@ -423,3 +424,34 @@ def test_inference_normalisation_equals_what_training_fed_the_policy():
         raw = env.get_original_obs()
         np.testing.assert_allclose(observation_stats(env).normalize(raw), normalised, rtol=1e-5, atol=1e-5)
     assert np.abs(normalised).max() > 0.1 and not np.allclose(normalised, raw)  # statistics really applied
+
+
+def test_typed_runs_resume_with_myodex_run_and_pin_the_prior(trained_run, tmp_path, monkeypatch, capsys):
+    from myodex.cli import main
+    from myodex.experiments.jobs import FinetuneJob, read_job, store_job
+
+    monkeypatch.chdir(tmp_path)
+    prior = tmp_path / "prior"
+    import shutil
+
+    shutil.copytree(trained_run, prior)
+    tiny = ["--num-envs", "4", "--eval-episodes", "1", "--eval-every", "1", "--checkpoint-every", "1",
+            "--ppo", "samples_per_iteration=64", "--ppo", "batch_size=32", "--no-progress"]
+    assert main(["finetune", "--prior", "prior", "--task", "mouse-lift", "--iterations", "1",
+                 "--run-dir", "runs/ft", *tiny]) == 0
+    job = read_job("runs/ft")
+    assert isinstance(job, FinetuneJob) and job.prior == "../prior" and job.iterations == 1  # relative to the run root
+    pinned = json.loads((tmp_path / "runs/ft/config.json").read_text())["init_from"]
+    assert pinned.endswith("prior/checkpoints/iter_2.zip")
+    # the prior goes on; the fine-tuning resumed with a bigger budget keeps the checkpoint it began from
+    (prior / "checkpoints" / "iter_3.zip").write_bytes((prior / "checkpoints" / "iter_2.zip").read_bytes())
+    (prior / "checkpoints" / "latest.json").write_text(json.dumps({"iteration": 3, "file": "iter_3.zip"}))
+    store_job("runs/ft", dataclasses.replace(job, iterations=2))
+    monkeypatch.chdir(tmp_path / "runs")  # `myodex run` resolves the job's paths from its run root, not the cwd
+    assert main(["run", "ft", "--no-progress"]) == 0
+    assert "2 iterations" in capsys.readouterr().out
+    assert json.loads((tmp_path / "runs/ft/config.json").read_text())["init_from"] == pinned
+    with pytest.raises(ConfigMismatchError, match="seed: run has 0, now 7"):
+        store_job("ft", dataclasses.replace(job, seed=7))
+    assert main(["run", str(tmp_path)]) == 2  # not a run directory: a clear error
+    assert "has no run.json" in capsys.readouterr().err

@@ -150,78 +150,55 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from myodex.rl import TrainConfig
-    from myodex.overrides import apply_overrides
+    from myodex.experiments.jobs import TrainJob
     from myodex.rl.recipes import get_recipe
 
-    recipe = get_recipe(args.recipe)
-    ppo = apply_overrides(recipe.ppo_config(), args.ppo)
-    config = TrainConfig(
-        tasks=args.tasks, iterations=_iterations(args, ppo), num_envs=args.num_envs, seed=args.seed,
-        eval_every=args.eval_every, eval_episodes=args.eval_episodes, checkpoint_every=args.checkpoint_every,
-        checkpoint_at=tuple(args.checkpoint_at), recipe=recipe.name,
-        env=apply_overrides(recipe.env_config(), args.env), ppo=ppo,
-    )
-    return _run_training(config, args)
-
-
-def _iterations(args: argparse.Namespace, ppo) -> int:
-    """--iterations, or --samples in whole iterations, or the paper's budget."""
-    from myodex.rl import TrainConfig
-
-    if args.samples is not None:
-        if args.samples < 1:
-            raise ValueError("--samples must be >= 1")
-        return -(-args.samples // ppo.samples_per_iteration)
-    return args.iterations if args.iterations is not None else TrainConfig.__dataclass_fields__["iterations"].default
-
-
-def _run_training(config, args: argparse.Namespace) -> int:
-    from myodex.rl import train
-
-    result = train(config, args.run_dir, progress=not args.no_progress)
-    det = [r for r in result.final_metrics if r["mode"] == "deterministic"]
-    print(f"run {result.run_dir}: {result.iteration} iterations "
-          f"({result.iteration * config.ppo.samples_per_iteration:,} samples), {result.wall_time_s:.0f} s of training")
-    if det:
-        _print_metric_table(det)
-    return 0
+    config = get_recipe(args.recipe).train_config(args.tasks, args.iterations, args.samples, args.env, args.ppo,
+                                                  **_run_options(args))
+    return _run_job(TrainJob(config), args)
 
 
 def _cmd_finetune(args: argparse.Namespace) -> int:
-    from myodex.rl import TrainConfig, TrainedPolicy
-    from myodex.overrides import apply_overrides
-    from myodex.rl.recipes import get_recipe
-    from myodex.rl.run_dir import resolve_checkpoint
+    from myodex.experiments.jobs import FinetuneJob, relative_to_root
 
-    prior_path = resolve_checkpoint(args.prior)  # pinned: a prior run that goes on must not change it
-    prior = TrainedPolicy.load(prior_path).train_config  # same network, env layout and PPO settings
-    if args.recipe is None or args.recipe == prior.recipe:  # the prior's own recipe, as it was trained
-        recipe, env, ppo = prior.recipe, dataclasses.replace(prior.env, num_threads=None), prior.ppo
-    else:
-        chosen = get_recipe(args.recipe)
-        recipe, env, ppo = chosen.name, chosen.env_config(), chosen.ppo_config(prior.ppo)
-    ppo = apply_overrides(ppo, args.ppo)
-    config = TrainConfig(
-        tasks=_single_task(args.task).name, iterations=_iterations(args, ppo), num_envs=args.num_envs, seed=args.seed,
-        eval_every=args.eval_every, eval_episodes=args.eval_episodes, checkpoint_every=args.checkpoint_every,
-        checkpoint_at=tuple(args.checkpoint_at), init_from=str(prior_path), reset_log_std=args.reset_log_std,
-        recipe=recipe, env=apply_overrides(env, args.env), ppo=ppo,
-    )
-    return _run_training(config, args)
+    job = FinetuneJob(prior=relative_to_root(args.prior, args.run_dir), task=args.task, iterations=args.iterations,
+                      samples=args.samples, recipe=args.recipe, env=tuple(args.env), ppo=tuple(args.ppo),
+                      reset_log_std=args.reset_log_std, **_run_options(args))
+    return _run_job(job, args)
 
 
 def _cmd_distill(args: argparse.Namespace) -> int:
-    from myodex.rl.distill import DistillConfig, distill
+    from myodex.experiments.jobs import DistillJob, relative_to_root
+    from myodex.rl.config import DistillConfig
 
-    config = DistillConfig(experts=tuple(args.experts), samples_per_expert=args.samples_per_expert,
-                           epochs=args.epochs, batch_size=args.batch_size, learning_rate=args.learning_rate,
-                           seed=args.seed, eval_episodes=args.eval_episodes)
-    result = distill(config, args.run_dir, progress=not args.no_progress)
-    print(f"student {result.checkpoint}: {result.samples:,} samples from {len(config.experts)} experts, "
-          f"final behaviour-cloning loss {result.final_loss:.5f}")
-    _print_metric_table([r for r in result.final_metrics if r["mode"] == "deterministic"])
+    config = DistillConfig(experts=tuple(relative_to_root(e, args.run_dir) for e in args.experts),
+                           samples_per_expert=args.samples_per_expert, epochs=args.epochs, batch_size=args.batch_size,
+                           learning_rate=args.learning_rate, seed=args.seed, eval_episodes=args.eval_episodes)
+    return _run_job(DistillJob(config), args)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from myodex.experiments.jobs import read_job
+
+    return _run_job(read_job(args.run_dir), args)
+
+
+def _run_job(job, args: argparse.Namespace) -> int:
+    """The one path of train / finetune / distill / run: execute the job, print its summary and table."""
+    from myodex.experiments.jobs import execute
+
+    outcome = execute(job, args.run_dir, progress=not args.no_progress)
+    print(outcome.summary)
+    if job.kind in ("train", "finetune", "distill"):
+        _print_metric_table([r for r in outcome.rows if r["mode"] == "deterministic"])
+    elif job.kind == "eval":
+        _print_metric_table(outcome.rows)
     return 0
+
+
+def _run_options(args: argparse.Namespace) -> dict:
+    return dict(seed=args.seed, num_envs=args.num_envs, eval_every=args.eval_every, eval_episodes=args.eval_episodes,
+                checkpoint_every=args.checkpoint_every, checkpoint_at=tuple(args.checkpoint_at))
 
 
 def _experiment_plan(args: argparse.Namespace):
@@ -279,27 +256,17 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_synergy(args: argparse.Namespace) -> int:
-    from myodex.analysis.synergy import analyse, write_outputs
-    from myodex.rl import TrainedPolicy
-    from myodex.tasks import resolve_tasks
+    from myodex.experiments.jobs import SynergyJob, execute
 
-    policies = []
-    for checkpoint in args.checkpoints:
-        policy = TrainedPolicy.load(checkpoint)
-        run_name = policy.path.parent.parent.name if policy.path.parent.name == "checkpoints" else policy.path.stem
-        tasks = resolve_tasks(args.tasks or policy.train_config.tasks)
-        policies.append((f"{run_name}@{policy.iteration}", policy, tasks))
-    result = analyse(policies, rollouts=args.rollouts, max_synergies=args.max_synergies,
-                     similarity_synergies=args.similarity_synergies, seeds=args.seeds, deterministic=not args.stochastic)
-    path = write_outputs(result, Path(args.out))
+    job = SynergyJob(checkpoints=tuple(args.checkpoints), out=args.out, tasks=args.tasks, rollouts=args.rollouts,
+                     max_synergies=args.max_synergies, similarity_synergies=args.similarity_synergies,
+                     seeds=args.seeds, deterministic=not args.stochastic)
+    outcome = execute(job)
     print(f"{'policy':40s} {'tasks':>5s} {'VAF@k=1':>8s} {'k(80%)':>7s} {'k(90%)':>7s}")
-    for row in result.policies:
+    for row in outcome.rows:
         print(f"{row['policy']:40s} {len(row['tasks']):5d} {row['vaf'][0]:8.1f} {str(row['n_synergies_vaf80']):>7s} "
               f"{str(row['n_synergies_vaf90']):>7s}")
-    for group in result.similarity_groups:
-        print(f"similar synergies ({group['group']}, {group['pairs']} task pairs, {group['seeds']} NMF seeds, "
-              f"{group['synergies']} synergies): {group['similar_synergies_mean']:.2f} ± {group['similar_synergies_std']:.2f}")
-    print(f"wrote {path}")
+    print(outcome.summary)
     return 0
 
 
@@ -320,26 +287,17 @@ def _print_metric_table(rows: list[dict]) -> None:
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
-    from myodex.rl import TrainedPolicy, evaluate
-    from myodex.tasks import resolve_tasks
+    from myodex.experiments.jobs import EvalJob, execute
 
-    from myodex.overrides import apply_overrides
-
-    policy = TrainedPolicy.load(args.checkpoint)
-    tasks = resolve_tasks(args.tasks or policy.train_config.tasks)
     mode = "stochastic" if args.stochastic else "expected" if args.expected else "deterministic"
-    rows = evaluate(policy, tasks, episodes=args.episodes, modes=(mode,), object_position_noise_mm=args.obs_noise_mm,
-                    seed=args.seed, env_config=apply_overrides(policy.train_config.env, args.env))
-    if args.out:
-        from myodex.system import write_atomic
-
-        write_atomic(Path(args.out), json.dumps(rows, indent=1).encode())
+    job = EvalJob(checkpoint=args.checkpoint, tasks=args.tasks, episodes=args.episodes, mode=mode,
+                  obs_noise_mm=args.obs_noise_mm, seed=args.seed, env=tuple(args.env), out=args.out)
+    outcome = execute(job)
     if args.json:
-        print(json.dumps(rows, indent=1))
+        print(json.dumps(outcome.rows, indent=1))
     else:
-        print(f"{policy.path} (iteration {policy.iteration}), {args.episodes} episodes per task, "
-              f"object position noise {args.obs_noise_mm:g} mm")
-        _print_metric_table(rows)
+        print(outcome.summary)
+        _print_metric_table(outcome.rows)
     return 0
 
 
@@ -370,6 +328,8 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from myodex.experiments.jobs import EvalJob, SynergyJob
+    from myodex.rl.config import DistillConfig
     from myodex.rl.recipes import DEFAULT_RECIPE
 
     parser = argparse.ArgumentParser(prog="myodex", description="MyoDM tasks and the MyoDex prior on the MyoHand")
@@ -435,25 +395,33 @@ def build_parser() -> argparse.ArgumentParser:
     distill = sub.add_parser("distill", help="behaviour-cloned student of expert runs (paper appendix)")
     distill.add_argument("--experts", nargs="+", required=True, help="expert run directories (or checkpoints)")
     distill.add_argument("--run-dir", required=True)
-    distill.add_argument("--samples-per-expert", type=int, default=1_000_000)
-    distill.add_argument("--epochs", type=int, default=10)
-    distill.add_argument("--batch-size", type=int, default=256)
-    distill.add_argument("--learning-rate", type=float, default=0.25, help="Adadelta learning rate")
-    distill.add_argument("--eval-episodes", type=int, default=5)
-    distill.add_argument("--seed", type=int, default=0)
+    defaults = _defaults(DistillConfig)
+    distill.add_argument("--samples-per-expert", type=int, default=defaults["samples_per_expert"])
+    distill.add_argument("--epochs", type=int, default=defaults["epochs"])
+    distill.add_argument("--batch-size", type=int, default=defaults["batch_size"])
+    distill.add_argument("--learning-rate", type=float, default=defaults["learning_rate"], help="Adadelta learning rate")
+    distill.add_argument("--eval-episodes", type=int, default=defaults["eval_episodes"])
+    distill.add_argument("--seed", type=int, default=defaults["seed"])
     distill.add_argument("--no-progress", action="store_true")
     distill.set_defaults(func=_cmd_distill)
+
+    run = sub.add_parser("run", help="start or resume the typed run stored in RUN_DIR/run.json (any kind)")
+    run.add_argument("run_dir")
+    run.add_argument("--no-progress", action="store_true")
+    run.set_defaults(func=_cmd_run)
 
     evaluate = sub.add_parser("eval", help="the paper's metrics of a checkpoint, per task (zero-shot works alike)")
     evaluate.add_argument("checkpoint", help="iter_<N>.zip, or a run directory for its latest checkpoint")
     evaluate.add_argument("--tasks", help="task, set or comma list (default: the tasks it was trained on)")
-    evaluate.add_argument("--episodes", type=int, default=5)
+    defaults = _defaults(EvalJob)
+    evaluate.add_argument("--episodes", type=int, default=defaults["episodes"])
     modes = evaluate.add_mutually_exclusive_group()
     modes.add_argument("--stochastic", action="store_true", help="sample from the policy")
     modes.add_argument("--expected", action="store_true",
                        help="noise-free with the expected control under the policy's noise (not the paper's protocol)")
-    evaluate.add_argument("--obs-noise-mm", type=float, default=0.0, help="Gaussian noise (std) on the observed object position")
-    evaluate.add_argument("--seed", type=int, default=0)
+    evaluate.add_argument("--obs-noise-mm", type=float, default=defaults["obs_noise_mm"],
+                          help="Gaussian noise (std) on the observed object position")
+    evaluate.add_argument("--seed", type=int, default=defaults["seed"])
     evaluate.add_argument("--json", action="store_true")
     evaluate.add_argument("--out", help="also write the JSON rows to this file")
     evaluate.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
@@ -489,10 +457,12 @@ def build_parser() -> argparse.ArgumentParser:
     synergy = sub.add_parser("synergy", help="muscle synergies (NMF): VAF curves and cross-task similarity")
     synergy.add_argument("checkpoints", nargs="+", help="checkpoints or run directories (experts: one per task)")
     synergy.add_argument("--tasks", help="tasks to play every policy on (default: each policy's own tasks)")
-    synergy.add_argument("--rollouts", type=int, default=5)
-    synergy.add_argument("--max-synergies", type=int, default=20, help="VAF curve for k = 1..K")
-    synergy.add_argument("--similarity-synergies", type=int, default=12, help="synergies per task for the similarity count")
-    synergy.add_argument("--seeds", type=int, default=10, help="NMF random seeds for the similarity count")
+    defaults = _defaults(SynergyJob)
+    synergy.add_argument("--rollouts", type=int, default=defaults["rollouts"])
+    synergy.add_argument("--max-synergies", type=int, default=defaults["max_synergies"], help="VAF curve for k = 1..K")
+    synergy.add_argument("--similarity-synergies", type=int, default=defaults["similarity_synergies"],
+                         help="synergies per task for the similarity count")
+    synergy.add_argument("--seeds", type=int, default=defaults["seeds"], help="NMF random seeds for the similarity count")
     synergy.add_argument("--stochastic", action="store_true", help="sample actions (default: the mean action)")
     synergy.add_argument("--out", required=True)
     synergy.set_defaults(func=_cmd_synergy)
@@ -510,16 +480,27 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _defaults(cls) -> dict:
+    """A config dataclass's defaults, so the CLI never writes one a second time."""
+    return {f.name: f.default for f in dataclasses.fields(cls) if f.default is not dataclasses.MISSING}
+
+
 def _training_options(parser: argparse.ArgumentParser) -> None:
+    from myodex.rl.config import TrainConfig
+
+    defaults = _defaults(TrainConfig)
     budget = parser.add_mutually_exclusive_group()
-    budget.add_argument("--iterations", type=int, help="PPO iterations of samples_per_iteration samples (paper: 12500)")
+    budget.add_argument("--iterations", type=int,
+                        help=f"PPO iterations of samples_per_iteration samples (default {defaults['iterations']}, the paper's)")
     budget.add_argument("--samples", type=int, help="budget in samples (rounded up to whole iterations)")
     parser.add_argument("--run-dir", required=True, help="run directory; the same command again resumes it")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--num-envs", type=int, default=32, help="parallel environments (divides 4096)")
-    parser.add_argument("--eval-every", type=int, default=50, help="iterations between evaluations (0: only at the end)")
-    parser.add_argument("--eval-episodes", type=int, default=5, help="episodes per task and mode")
-    parser.add_argument("--checkpoint-every", type=int, default=50, help="iterations between resumable checkpoints")
+    parser.add_argument("--seed", type=int, default=defaults["seed"])
+    parser.add_argument("--num-envs", type=int, default=defaults["num_envs"], help="parallel environments (divides 4096)")
+    parser.add_argument("--eval-every", type=int, default=defaults["eval_every"],
+                        help="iterations between evaluations (0: only at the end)")
+    parser.add_argument("--eval-episodes", type=int, default=defaults["eval_episodes"], help="episodes per task and mode")
+    parser.add_argument("--checkpoint-every", type=int, default=defaults["checkpoint_every"],
+                        help="iterations between resumable checkpoints")
     parser.add_argument("--checkpoint-at", type=_int_list, default=(), help="iterations whose checkpoints are kept, e.g. 2500,7500,12500")
     parser.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override (repeatable)")
     parser.add_argument("--ppo", action="append", default=[], metavar="KEY=VALUE", help="PPOConfig override (repeatable)")

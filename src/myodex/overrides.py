@@ -87,3 +87,14 @@ def _parse(hint: Any, text: str, key: str) -> Any:
         except ValueError:
             raise ValueError(f"{key} expects {hint.__name__}, got {text!r}") from None
     return text
+
+
+def from_fields(cls: type[T], values: Mapping[str, Any]) -> T:
+    """``cls(**values)`` from stored (JSON) values: lists become tuples where the field is a tuple,
+    and an unknown key is an error naming it."""
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(values) - known
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} key(s) {sorted(unknown)}")
+    hints = typing.get_type_hints(cls)
+    return cls(**{k: _coerce(hints[k], v) for k, v in values.items()})

@@ -10,9 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from myodex.experiments.runner import plan_status, read_manifest
 from myodex.env.config import EnvConfig
-from myodex.experiments.specs import PAPER_FINETUNE, PAPER_MILESTONES, SPECS, Comparison, Plan, plan_experiment
+from myodex.experiments.runner import plan_status, read_plan
+from myodex.experiments.specs import PAPER_FINETUNE, PAPER_MILESTONES, SPECS, Comparison, Plan
 from myodex.rl.run_dir import RunDirectory
 
 SOLVED_AT = EnvConfig().solved_success
@@ -215,8 +215,7 @@ def write_report(root: str | Path, out: str | Path) -> Path:
 
     matplotlib.use("Agg")
     root, out = Path(root), Path(out)
-    manifest = read_manifest(root)
-    plan = plan_experiment(manifest["spec"], manifest["scale"], ",".join(manifest["tasks"]))
+    plan = read_plan(root)
     out.mkdir(parents=True, exist_ok=True)
     states = plan_status(root, plan)
     missing = [name for name, state in states.items() if state != "done"]

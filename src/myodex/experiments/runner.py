@@ -22,7 +22,8 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Callable
 
-from myodex.experiments.specs import Plan, Run
+from myodex.experiments.jobs import job_from_dict, job_to_dict, store_job
+from myodex.experiments.specs import Comparison, Evaluation, Plan, Run
 from myodex.system import usable_cores, write_atomic
 
 MANIFEST = "experiment.json"
@@ -49,9 +50,12 @@ def plan_status(root: Path, plan: Plan) -> dict[str, str]:
 
 
 def write_manifest(root: Path, plan: Plan) -> None:
+    """The whole plan (every run's typed job, the comparisons and evaluations), so the report reads
+    what was run instead of planning it again."""
     root.mkdir(parents=True, exist_ok=True)
     data = {"spec": plan.spec, "scale": plan.scale, "tasks": plan.tasks, "budget": plan.budget,
-            "runs": [asdict(r) for r in plan.runs]}
+            "runs": [{"name": r.name, "deps": list(r.deps), **job_to_dict(r.job)} for r in plan.runs],
+            "comparisons": [asdict(c) for c in plan.comparisons], "evaluations": [asdict(e) for e in plan.evaluations]}
     write_atomic(root / MANIFEST, json.dumps(data, indent=1).encode())
 
 
@@ -62,13 +66,24 @@ def read_manifest(root: Path) -> dict:
     return json.loads(path.read_text())
 
 
+def read_plan(root: Path) -> Plan:
+    """The plan a run root was last run with (its experiment.json)."""
+    data = read_manifest(root)
+    if any("kind" not in r for r in data["runs"]):
+        raise ValueError(f"{Path(root) / MANIFEST} was written by an older myodex (runs as command lines); "
+                         "run `myodex experiment run` on it once to rewrite it")
+    runs = [Run(r["name"], job_from_dict(r), tuple(r["deps"])) for r in data["runs"]]
+    comparisons = [Comparison(**c) for c in data.get("comparisons", [])]
+    evaluations = [Evaluation(**e) for e in data.get("evaluations", [])]
+    return Plan(data["spec"], data["scale"], data["tasks"], runs, comparisons, evaluations, data["budget"])
+
+
 def execute(root: Path, run: Run, threads: int) -> int:
-    """Run one ``myodex`` command in ``root`` (output appended to ``<run>/log.txt``); its exit code."""
+    """``myodex run <run>`` in ``root`` (output appended to ``<run>/log.txt``); its exit code."""
     directory = root / run.name
     directory.mkdir(parents=True, exist_ok=True)
-    command = [sys.executable, "-m", "myodex", *run.args]
-    if run.args[0] in ("train", "finetune", "distill"):
-        command += ["--run-dir", run.name]
+    store_job(directory, run.job)
+    command = [sys.executable, "-m", "myodex", "run", run.name, "--no-progress"]
     env = {**os.environ, "MYODEX_NUM_THREADS": str(threads), "OMP_NUM_THREADS": "1"}
     with open(directory / "log.txt", "a") as log:
         log.write(f"\n$ {' '.join(command)}\n")
@@ -108,7 +123,7 @@ def run_plan(plan: Plan, root: str | Path, workers: int = 1, ray_address: str | 
                     pending.remove(run)
                     states[run.name] = "running"
                     _write_status(root, run, "running")
-                    log(f"start    {run.name}: myodex {' '.join(run.args)}")
+                    log(f"start    {run.name} ({run.job.kind})")
                     running[pool.submit(_timed, launch, run)] = run
             if not running:
                 break

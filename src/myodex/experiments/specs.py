@@ -1,6 +1,7 @@
 """The paper's experiments as run graphs. A spec expands, for a budget ``scale`` (a fraction of the
-paper's iterations and dataset sizes), into named runs (``myodex`` commands, each with its own
-directory under the run root) with dependencies, plus the comparisons the report draws from them.
+paper's iterations and dataset sizes), into named runs (typed jobs, ``myodex.experiments.jobs``, each
+with its own directory under the run root) with dependencies, plus the comparisons the report draws
+from them.
 
 Run names are stable, so specs that share a run (the MyoDex prior, the experts, the student) reuse it
 when they share a run root.
@@ -9,12 +10,14 @@ when they share a run root.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Any, Callable
 
+from myodex.experiments.jobs import DistillJob, EvalJob, FinetuneJob, Job, TrainJob
+from myodex.rl.config import PAPER_ITERATIONS, DistillConfig
+from myodex.rl.recipes import DEFAULT_RECIPE, get_recipe
 from myodex.tasks import UnknownTaskError, resolve_tasks, task_sets
 
-PAPER_PRETRAIN = 12_500  # MyoDex prior (iterations)
-PAPER_FINETUNE = 12_500  # fine-tuning and experts, "convergence assumed at 12.5k"
+PAPER_PRETRAIN = PAPER_FINETUNE = PAPER_ITERATIONS  # the prior; the experts and fine-tunings
 PAPER_CHECKPOINTS = (2_500, 7_500, 12_500, 37_500)
 PAPER_SAMPLES_PER_EXPERT = 1_000_000
 PAPER_MILESTONES = (1_000, 2_000, 3_000)  # the appendix table's success columns
@@ -37,7 +40,7 @@ PAPER_CHECKPOINT_SOLVED = {2_500: "98% (56/57)", 7_500: "91% (52/57)", 37_500: "
 @dataclass(frozen=True)
 class Run:
     name: str  # also its directory under the run root
-    args: tuple[str, ...]  # myodex CLI arguments, paths relative to the run root
+    job: Job  # what it does; paths relative to the run root
     deps: tuple[str, ...] = ()
 
 
@@ -78,39 +81,39 @@ class Plan:
 class _Builder:
     """Shared run constructors, so every spec names and configures shared runs identically."""
 
-    def __init__(self, plan: Plan, common: tuple[str, ...], pretrain: int, finetune: int, samples: int):
-        self.plan, self.common = plan, common
+    def __init__(self, plan: Plan, spec: "Spec", pretrain: int, finetune: int, samples: int):
+        self.plan, self.spec = plan, spec
         self.pretrain, self.finetune, self.samples = pretrain, finetune, samples
-        self.eval_every = str(max(1, finetune // 25))
+        self.eval_every = max(1, finetune // 25)
+
+    def _train(self, tasks: str, iterations: int, every: int, checkpoint_at: tuple[int, ...] = ()) -> TrainJob:
+        return TrainJob(get_recipe(DEFAULT_RECIPE).train_config(
+            tasks, iterations=iterations, ppo=self.spec.ppo, eval_every=every, checkpoint_every=every,
+            checkpoint_at=checkpoint_at, **self.spec.run_options))
 
     def expert(self, task: str) -> str:
-        args = ("train", "--tasks", task, "--iterations", str(self.finetune), "--eval-every", self.eval_every,
-                "--checkpoint-every", self.eval_every, *self.common)
-        return self.plan.add(Run(f"expert-{task}", args))
+        return self.plan.add(Run(f"expert-{task}", self._train(task, self.finetune, self.eval_every)))
 
     def prior(self, task_set: str, iterations: int | None = None, keep: tuple[int, ...] = (), suffix: str = "") -> str:
         iterations = iterations or self.pretrain
-        args = ("train", "--tasks", task_set, "--iterations", str(iterations),
-                "--eval-every", str(max(1, iterations // 25)), "--checkpoint-every", str(max(1, iterations // 25)), *self.common)
-        if keep:
-            args += ("--checkpoint-at", ",".join(map(str, keep)))
-        return self.plan.add(Run(f"prior-{task_set.replace(',', '+')}{suffix}", args))
+        job = self._train(task_set, iterations, max(1, iterations // 25), keep)
+        return self.plan.add(Run(f"prior-{task_set.replace(',', '+')}{suffix}", job))
 
     def student(self, task_set: str) -> str:
-        experts = [self.expert(t.name) for t in resolve_tasks(task_set)]
-        args = ("distill", "--experts", *experts, "--samples-per-expert", str(self.samples), "--no-progress")
-        return self.plan.add(Run(f"student-{task_set.replace(',', '+')}", args, tuple(experts)))
+        experts = tuple(self.expert(t.name) for t in resolve_tasks(task_set))
+        job = DistillJob(DistillConfig(experts=experts, samples_per_expert=self.samples))
+        return self.plan.add(Run(f"student-{task_set.replace(',', '+')}", job, experts))
 
     def finetune_from(self, learner: str, source_run: str, task: str, checkpoint: str | None = None) -> str:
         prior = f"{source_run}/checkpoints/{checkpoint}" if checkpoint else source_run
-        args = ("finetune", "--prior", prior, "--task", task, "--iterations", str(self.finetune),
-                "--eval-every", self.eval_every, "--checkpoint-every", self.eval_every, *self.common)
-        return self.plan.add(Run(f"ft-{learner}-{task}", args, (source_run,)))
+        job = FinetuneJob(prior=prior, task=task, iterations=self.finetune, ppo=self.spec.ppo, eval_every=self.eval_every,
+                          checkpoint_every=self.eval_every, **self.spec.run_options)
+        return self.plan.add(Run(f"ft-{learner}-{task}", job, (source_run,)))
 
     def evaluate(self, section: str, label: str, source_run: str, tasks: str, noise_mm: float = 0.0) -> None:
         name = f"eval-{source_run}-{section}" + (f"-noise{noise_mm:g}" if section == "robustness" else "")
-        args = ("eval", source_run, "--tasks", tasks, "--obs-noise-mm", f"{noise_mm:g}", "--out", f"{name}/eval.json")
-        self.plan.add(Run(name, args, (source_run,)))
+        job = EvalJob(checkpoint=source_run, tasks=tasks, obs_noise_mm=noise_mm, out=f"{name}/eval.json")
+        self.plan.add(Run(name, job, (source_run,)))
         self.plan.evaluations.append(Evaluation(section, label, name, noise_mm))
 
 
@@ -196,10 +199,8 @@ class Spec:
     build: Callable[[_Builder, list[str]], None]
     base_scale: float = 1.0  # smoke: budgets are "paper x scale x base_scale"
     default_scale: float = 0.01
-    common: tuple[str, ...] = ("--no-progress",)  # options of every train / finetune run
-
-
-SMOKE_COMMON = ("--num-envs", "8", "--eval-episodes", "2", "--ppo", "samples_per_iteration=512", "--no-progress")
+    run_options: dict[str, Any] = field(default_factory=dict)  # TrainConfig fields of every train / finetune run
+    ppo: tuple[str, ...] = ()  # PPOConfig overrides of every train / finetune run
 
 SPECS: dict[str, Spec] = {s.name: s for s in (
     Spec("transfer", "1. Transfer on unseen tasks: experts from scratch vs fine-tuned student vs fine-tuned MyoDex",
@@ -211,7 +212,8 @@ SPECS: dict[str, Spec] = {s.name: s for s in (
     Spec("zero-shot", "6. Zero-shot: the prior on unseen tasks without training", "ood43", _zero_shot),
     Spec("robustness", "7. Robustness: success vs noise on the observed object position", "myodex14", _robustness),
     Spec("smoke", "Smoke test: the whole pipeline at a tiny budget", "spheresmall-lift", _smoke,
-         base_scale=2 / PAPER_FINETUNE, default_scale=1.0, common=SMOKE_COMMON),
+         base_scale=2 / PAPER_FINETUNE, default_scale=1.0, run_options={"num_envs": 8, "eval_episodes": 2},
+         ppo=("samples_per_iteration=512",)),
 )}
 
 
@@ -242,9 +244,9 @@ def plan_experiment(spec_name: str, scale: float | None = None, tasks: str | Non
         names = [t.name for t in resolve_tasks(spec.default_tasks)]
     effective = scale * spec.base_scale
     plan = Plan(spec_name, scale, names)
-    builder = _Builder(plan, spec.common, _scaled(PAPER_PRETRAIN, effective), _scaled(PAPER_FINETUNE, effective),
+    builder = _Builder(plan, spec, _scaled(PAPER_PRETRAIN, effective), _scaled(PAPER_FINETUNE, effective),
                        max(1_000, round(PAPER_SAMPLES_PER_EXPERT * effective)))
-    spi = next((int(a.split("=")[1]) for a in spec.common if a.startswith("samples_per_iteration=")), 4096)
+    spi = get_recipe(DEFAULT_RECIPE).train_config("mouse-lift", 1, ppo=spec.ppo).ppo.samples_per_iteration
     plan.budget = {"pretrain_iterations": builder.pretrain, "finetune_iterations": builder.finetune,
                    "samples_per_expert": builder.samples, "samples_per_iteration": spi}
     spec.build(builder, names)

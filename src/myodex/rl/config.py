@@ -5,13 +5,16 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import typing
 from dataclasses import dataclass, field
 from typing import Any
 
 from myodex import __version__
 from myodex.env.config import EnvConfig, RewardConfig
+from myodex.overrides import from_fields
 from myodex.physics import PhysicsConfig
+
+
+PAPER_ITERATIONS = 12_500  # the paper's budget of the prior, the experts and every fine-tuning ("convergence assumed at 12.5k")
 
 
 @dataclass(frozen=True)
@@ -68,7 +71,7 @@ class TrainConfig:
     names are stored beside it so a run stays reproducible if a set's definition changes."""
 
     tasks: str
-    iterations: int = 12_500  # the paper's MyoDex prior
+    iterations: int = PAPER_ITERATIONS
     num_envs: int = 32
     seed: int = 0
     eval_every: int = 50  # iterations; 0 disables periodic evaluation (the final one still runs)
@@ -76,7 +79,7 @@ class TrainConfig:
     checkpoint_every: int = 50  # iterations, for resuming; only the newest `keep_checkpoints` are kept
     keep_checkpoints: int = 2
     checkpoint_at: tuple[int, ...] = ()  # kept forever (e.g. the paper's 2500, 7500, 12500, 37500)
-    init_from: str | None = None  # checkpoint to start from (fine-tuning); None: from scratch
+    init_from: str | None = None  # checkpoint to start from (fine-tuning), relative to the run root; None: from scratch
     reset_log_std: bool = False  # fine-tuning: restart exploration at ppo.log_std_init instead of the prior's
     recipe: str = "paper"  # the named recipe env and ppo started from (myodex.rl.recipes); runs before recipes: paper
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -110,13 +113,38 @@ class TrainConfig:
     def from_dict(cls, data: dict[str, Any]) -> "TrainConfig":
         data = {k: v for k, v in data.items() if k not in ("task_names", "myodex_version")}
         env = dict(data.pop("env", {}))
-        env["reward"] = _build(RewardConfig, env.get("reward", {}))
+        env["reward"] = from_fields(RewardConfig, env.get("reward", {}))
         # Runs that predate the physics options ran on the scene exactly as myosuite ships it.
-        env["physics"] = _build(PhysicsConfig, env.get("physics", dataclasses.asdict(PhysicsConfig.myosuite())))
+        env["physics"] = from_fields(PhysicsConfig, env.get("physics", dataclasses.asdict(PhysicsConfig.myosuite())))
         env.setdefault("pregrasp", "shipped")  # and started from the shipped pre-grasps
-        data["env"] = _build(EnvConfig, env)
-        data["ppo"] = _build(PPOConfig, data.get("ppo", {}))
-        return _build(cls, data)
+        data["env"] = from_fields(EnvConfig, env)
+        data["ppo"] = from_fields(PPOConfig, data.get("ppo", {}))
+        return from_fields(cls, data)
+
+
+def budget_iterations(iterations: int | None, samples: int | None, samples_per_iteration: int) -> int:
+    """``iterations``, or ``samples`` in whole iterations, or the paper's budget."""
+    if iterations is not None and samples is not None:
+        raise ValueError("give a budget in iterations or in samples, not both")
+    if samples is not None:
+        if samples < 1:
+            raise ValueError("--samples must be >= 1")
+        return -(-samples // samples_per_iteration)
+    return iterations if iterations is not None else TrainConfig.__dataclass_fields__["iterations"].default
+
+
+@dataclass(frozen=True)
+class DistillConfig:
+    """The paper's student: behaviour cloning of expert rollouts (appendix)."""
+
+    experts: tuple[str, ...]  # expert run directories or checkpoints
+    samples_per_expert: int = 1_000_000  # paper
+    epochs: int = 10  # paper
+    batch_size: int = 256  # paper
+    learning_rate: float = 0.25  # paper (Adadelta)
+    seed: int = 0
+    num_envs: int = 32  # parallel rollouts while collecting
+    eval_episodes: int = 5
 
 
 # Keys that may change between a run and its resumption: extending the budget is a resume, and
@@ -130,14 +158,16 @@ def config_differences(stored: dict[str, Any], current: dict[str, Any]) -> list[
     return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k) and k not in RESUMABLE_KEYS)
 
 
-def _build(cls, values: dict[str, Any]):
-    known = {f.name for f in dataclasses.fields(cls)}
-    unknown = set(values) - known
-    if unknown:
-        raise ValueError(f"unknown {cls.__name__} key(s) {sorted(unknown)}")
-    hints = typing.get_type_hints(cls)
-    converted = {k: tuple(v) if typing.get_origin(hints[k]) is tuple else v for k, v in values.items()}
-    return cls(**converted)
+def describe_differences(stored: dict[str, Any], current: dict[str, Any], keys: list[str]) -> str:
+    """``"key: run has X, now Y; ..."`` for the dotted ``keys``."""
+    def lookup(data: Any, dotted: str) -> Any:
+        for part in dotted.split("."):
+            if not isinstance(data, dict) or part not in data:
+                return "<absent>"
+            data = data[part]
+        return data
+
+    return "; ".join(f"{k}: run has {lookup(stored, k)!r}, now {lookup(current, k)!r}" for k in keys)
 
 
 def _flatten(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:

@@ -34,23 +34,11 @@ from myodex.env.vec_env import assign_tasks
 from myodex.rl.checkpoint import ObservationStats, save_checkpoint
 from myodex.rl.policy import TrainedPolicy
 from myodex.system import write_atomic
-from myodex.rl.config import TrainConfig
+from myodex.rl.config import DistillConfig, TrainConfig
 from myodex.rl.evaluation import EVAL_SEED_OFFSET, evaluate
 from myodex.rl.run_dir import RunDirectory, resolve_checkpoint
 from myodex.rl.training import build_model, make_training_env
 from myodex.tasks import resolve_tasks
-
-
-@dataclass(frozen=True)
-class DistillConfig:
-    experts: tuple[str, ...]  # expert run directories or checkpoints
-    samples_per_expert: int = 1_000_000  # paper
-    epochs: int = 10  # paper
-    batch_size: int = 256  # paper
-    learning_rate: float = 0.25  # paper (Adadelta)
-    seed: int = 0
-    num_envs: int = 32  # parallel rollouts while collecting
-    eval_episodes: int = 5
 
 
 @dataclass

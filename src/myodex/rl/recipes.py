@@ -9,10 +9,11 @@ user's own ``--env`` / ``--ppo`` options apply on top. ``docs/learning.md`` has 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, Sequence
 
 from myodex.env.config import EnvConfig
 from myodex.overrides import apply_overrides
-from myodex.rl.config import PPOConfig
+from myodex.rl.config import PPOConfig, TrainConfig, budget_iterations
 
 MYOSUITE_SCENE = ("arm_dynamics=myosuite", "contact_model=myosuite", "object_collision=myosuite", "pregrasp=shipped")
 
@@ -29,6 +30,14 @@ class Recipe:
 
     def ppo_config(self, base: PPOConfig | None = None) -> PPOConfig:
         return apply_overrides(base or PPOConfig(), self.ppo)
+
+    def train_config(self, tasks: str, iterations: int | None = None, samples: int | None = None,
+                     env: Sequence[str] = (), ppo: Sequence[str] = (), **options: Any) -> TrainConfig:
+        """A training run from this recipe: the user's ``env`` / ``ppo`` overrides on top, the budget
+        in iterations or samples (default: the paper's), ``options`` the other TrainConfig fields."""
+        ppo_config = apply_overrides(self.ppo_config(), ppo)
+        return TrainConfig(tasks=tasks, iterations=budget_iterations(iterations, samples, ppo_config.samples_per_iteration),
+                           recipe=self.name, env=apply_overrides(self.env_config(), env), ppo=ppo_config, **options)
 
 
 # Levers shared by the candidate recipes (docs/learning.md, "Levers"): a start that stays still

@@ -52,7 +52,7 @@ class RunDirectory:
 
         ``upgrade`` rebuilds a stored config with today's defaults for fields it predates, so a run
         started by an older myodex resumes unless a setting really differs."""
-        from myodex.rl.config import config_differences
+        from myodex.rl.config import config_differences, describe_differences
 
         self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
         if self.config_path.exists():
@@ -64,7 +64,7 @@ class RunDirectory:
                 stored = upgrade(stored)
             differing = config_differences(stored, config)
             if differing:
-                details = "; ".join(f"{k}: run has {_lookup(stored, k)!r}, now {_lookup(config, k)!r}" for k in differing)
+                details = describe_differences(stored, config, differing)
                 raise ConfigMismatchError(
                     f"{self.path} was started with a different configuration ({details}). "
                     "Use the original options to resume, or a new --run-dir."
@@ -176,9 +176,4 @@ def _typed_row(raw: dict[str, str]) -> dict[str, Any]:
     return row
 
 
-def _lookup(data: dict[str, Any], dotted: str) -> Any:
-    for part in dotted.split("."):
-        if not isinstance(data, dict) or part not in data:
-            return "<absent>"
-        data = data[part]
-    return data
+

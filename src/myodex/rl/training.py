@@ -124,10 +124,11 @@ class _TrainingMonitor(BaseCallback):
         self.episodes.clear()
 
 
-def initialise_from_prior(model: PPO, env: VecNormalize, config: TrainConfig) -> None:
+def initialise_from_prior(model: PPO, env: VecNormalize, config: TrainConfig, run_root: Path) -> None:
     """Fine-tuning: policy, value function and observation statistics from the prior checkpoint
-    (the optimizer starts fresh, as for any new PPO run)."""
-    prior = TrainedPolicy.load(config.init_from)
+    (the optimizer starts fresh, as for any new PPO run). A relative ``init_from`` is relative to
+    the run root, the run directory's parent."""
+    prior = TrainedPolicy.load(run_root / config.init_from)
     try:
         model.policy.load_state_dict(prior.model.policy.state_dict())
     except RuntimeError as error:
@@ -159,7 +160,7 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
     else:
         model = build_model(env, config)
         if config.init_from:
-            initialise_from_prior(model, env, config)
+            initialise_from_prior(model, env, config, run.path.parent)
         iteration, wall_before = 0, 0.0
         run.truncate_metrics(-1)
     model.set_logger(configure(str(run.tensorboard_dir), ["tensorboard"]))
