@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import sys
 import time
+import dataclasses
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
@@ -143,89 +144,117 @@ def _due(iteration: int, every: int) -> bool:
     return every > 0 and iteration % every == 0
 
 
-def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> TrainResult:
-    """Train (or resume) the run in ``run_dir`` up to ``config.iterations``."""
-    run = RunDirectory(run_dir)
-    run.prepare(config.to_dict(), upgrade=lambda stored: TrainConfig.from_dict(stored).to_dict())
-    tasks = resolve_tasks(config.tasks)
+@dataclass
+class _Session:
+    """One training process on a run: the model, its env and where it stands."""
+
+    config: TrainConfig
+    run: RunDirectory
+    env: VecNormalize
+    model: PPO
+    iteration: int
+    wall_before: float  # training seconds of earlier processes on this run
+    resumed: bool
+    started: float = dataclasses.field(default_factory=time.perf_counter)
+
+    def wall(self) -> float:
+        return self.wall_before + time.perf_counter() - self.started
+
+
+def _resume_or_build(config: TrainConfig, run: RunDirectory) -> _Session:
+    """The run's latest checkpoint (model, normalisation, iteration, wall time), or a new model
+    (from the prior for a fine-tuning); metrics rows past that point are dropped."""
     env = make_training_env(config)
-    spi = config.ppo.samples_per_iteration
     latest = run.latest_checkpoint()
     if latest is not None:
         model, stats, header = read_checkpoint(latest, env=env)
         restore_observation_stats(env, stats)
         model.set_random_seed(config.seed + int(header["iteration"]))
-        iteration, wall_before = int(header["iteration"]), float(header["wall_time_s"])
-        run.truncate_metrics(iteration)
+        session = _Session(config, run, env, model, int(header["iteration"]), float(header["wall_time_s"]), True)
     else:
         model = build_model(env, config)
         if config.init_from:
             initialise_from_prior(model, env, config, run.path.parent)
-        iteration, wall_before = 0, 0.0
-        run.truncate_metrics(-1)
+        session = _Session(config, run, env, model, 0, 0.0, False)
+    run.truncate_metrics(session.iteration if session.resumed else -1)
     model.set_logger(configure(str(run.tensorboard_dir), ["tensorboard"]))
-    started = time.perf_counter()
+    return session
 
-    def wall() -> float:
-        return wall_before + time.perf_counter() - started
 
-    def evaluate_now() -> list[dict[str, Any]]:
-        policy = TrainedPolicy(model, observation_stats(env), {"config": config.to_dict()})
-        rows = evaluate(policy, tasks, episodes=config.eval_episodes, seed=config.seed + EVAL_SEED_OFFSET,
-                        env_config=config.env)
-        for row in rows:
-            row.update(iteration=iteration, samples=iteration * spi, wall_time_s=round(wall(), 2))
-        run.append_metrics(rows)
-        for mode in MODES:
-            mode_rows = [r for r in rows if r["mode"] == mode]
-            for r in mode_rows:
-                for key in ("success", "object_error", "orientation_error", "max_lift", "steps_off_table", "lifted_success"):
-                    model.logger.record(f"eval_{mode}/{r['task']}/{key}", r[key])
-            model.logger.record(f"eval_{mode}/success", float(np.mean([r["success"] for r in mode_rows])))
-            model.logger.record(f"eval_{mode}/solved", int(sum(r["solved"] for r in mode_rows)))
-        model.logger.dump(step=iteration * spi)
-        return rows
+def _next_event(config: TrainConfig, iteration: int) -> int:
+    """The next iteration at which to evaluate, checkpoint or stop."""
+    events = [config.iterations] + [iteration + e - iteration % e for e in (config.eval_every, config.checkpoint_every) if e > 0]
+    return min(events + [m for m in config.checkpoint_at if m > iteration])
 
-    def checkpoint_now() -> None:
-        header = {"iteration": iteration, "samples": iteration * spi, "wall_time_s": round(wall(), 2),
-                  "config": config.to_dict()}
-        save_checkpoint(run.checkpoint_path(iteration), model, observation_stats(env), header)
-        run.mark_latest(iteration, config.keep_checkpoints, config.checkpoint_at)
 
+def _evaluate(session: _Session, tasks) -> list[dict[str, Any]]:
+    """The paper's evaluation of the current policy, appended to metrics.csv and TensorBoard."""
+    config, model, spi = session.config, session.model, session.config.ppo.samples_per_iteration
+    policy = TrainedPolicy(model, observation_stats(session.env), {"config": config.to_dict()})
+    rows = evaluate(policy, tasks, episodes=config.eval_episodes, seed=config.seed + EVAL_SEED_OFFSET,
+                    env_config=config.env)
+    for row in rows:
+        row.update(iteration=session.iteration, samples=session.iteration * spi, wall_time_s=round(session.wall(), 2))
+    session.run.append_metrics(rows)
+    for mode in MODES:
+        mode_rows = [r for r in rows if r["mode"] == mode]
+        for r in mode_rows:
+            for key in ("success", "object_error", "orientation_error", "max_lift", "steps_off_table", "lifted_success"):
+                model.logger.record(f"eval_{mode}/{r['task']}/{key}", r[key])
+        model.logger.record(f"eval_{mode}/success", float(np.mean([r["success"] for r in mode_rows])))
+        model.logger.record(f"eval_{mode}/solved", int(sum(r["solved"] for r in mode_rows)))
+    model.logger.dump(step=session.iteration * spi)
+    return rows
+
+
+def _checkpoint(session: _Session) -> None:
+    config, iteration = session.config, session.iteration
+    header = {"iteration": iteration, "samples": iteration * config.ppo.samples_per_iteration,
+              "wall_time_s": round(session.wall(), 2), "config": config.to_dict()}
+    save_checkpoint(session.run.checkpoint_path(iteration), session.model, observation_stats(session.env), header)
+    session.run.mark_latest(iteration, config.keep_checkpoints, config.checkpoint_at)
+
+
+def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> TrainResult:
+    """Train (or resume) the run in ``run_dir`` up to ``config.iterations``: PPO in chunks up to the
+    next event, evaluating and checkpointing at the configured intervals and at the end."""
+    run = RunDirectory(run_dir)
+    run.prepare(config.to_dict(), upgrade=lambda stored: TrainConfig.from_dict(stored).to_dict())
+    tasks = resolve_tasks(config.tasks)
+    session = _resume_or_build(config, run)
+    spi = config.ppo.samples_per_iteration
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=config.iterations, initial=min(iteration, config.iterations), unit="it",
+        bar = tqdm(total=config.iterations, initial=min(session.iteration, config.iterations), unit="it",
                    desc=f"train {config.tasks}", file=sys.stderr, dynamic_ncols=True)
     monitor = _TrainingMonitor(bar, config.ppo)
     final_rows: list[dict[str, Any]] = []
-    if latest is None and config.eval_every > 0:
-        final_rows = evaluate_now()
+    if not session.resumed and config.eval_every > 0:
+        final_rows = _evaluate(session, tasks)
         if bar is not None:
-            bar.write(_summary(iteration, spi, final_rows))
-    while iteration < config.iterations:
-        events = [config.iterations] + [iteration + e - iteration % e for e in (config.eval_every, config.checkpoint_every) if e > 0]
-        events += [m for m in config.checkpoint_at if m > iteration]
-        chunk = min(events) - iteration
-        model.learn(total_timesteps=chunk * spi, reset_num_timesteps=False, callback=monitor, progress_bar=False)
-        iteration = model.num_timesteps // spi
-        _check_finite(model, iteration, run)
+            bar.write(_summary(session.iteration, spi, final_rows))
+    while session.iteration < config.iterations:
+        chunk = _next_event(config, session.iteration) - session.iteration
+        session.model.learn(total_timesteps=chunk * spi, reset_num_timesteps=False, callback=monitor, progress_bar=False)
+        session.iteration = iteration = session.model.num_timesteps // spi
+        _check_finite(session.model, iteration, run)
         is_last = iteration >= config.iterations
         if _due(iteration, config.eval_every) or is_last:
-            final_rows = evaluate_now()
+            final_rows = _evaluate(session, tasks)
             monitor.eval_success = float(np.mean([r["success"] for r in final_rows if r["mode"] == "deterministic"]))
             if bar is not None:
                 bar.write(_summary(iteration, spi, final_rows))
         if _due(iteration, config.checkpoint_every) or iteration in config.checkpoint_at or is_last:
-            checkpoint_now()
+            _checkpoint(session)
     if bar is not None:
         bar.close()
-    env.close()
+    session.env.close()
     if not final_rows:  # nothing left to train: report the run's last evaluation
         rows = run.read_metrics()
         final_rows = [r for r in rows if r["iteration"] == rows[-1]["iteration"]] if rows else []
-    return TrainResult(run.path, iteration, wall(), final_rows)
+    return TrainResult(run.path, session.iteration, session.wall(), final_rows)
 
 
 class TrainingDiverged(ValueError):
