@@ -67,12 +67,11 @@ def _check_smoke(root, tmp_path):
     text = report.read_text()
     for section in ("## transfer", "## zero-shot", "## robustness", "| expert |", "| student |", "| myodex |", "0.89 ± 0.25"):
         assert section in text
-    # figure 1: success and object error of each learner (one line colour each) in both panels
+    # figure 1: a curve per learner, one line colour each (its legend entry alone is ~70 pixels; equal
+    # values hide one learner's line under another's, as the smoke runs' success curves do)
     curves = read_png(tmp_path / "report" / "fig1_transfer_curves.png", (1210, 440))  # 11 x 4 in at 110 dpi
     for colour, learner in zip(LINE_COLOURS, ("expert", "student", "myodex")):
-        drawn = blended_pixels(curves, colour)
-        half = drawn.shape[1] // 2
-        assert drawn[:, :half].sum() > 150 and drawn[:, half:].sum() > 150, learner
+        assert blended_pixels(curves, colour).sum() > 400, learner
     noise = read_png(tmp_path / "report" / "success_vs_noise.png", (550, 385))  # 5 x 3.5 in at 110 dpi
     assert blended_pixels(noise, LINE_COLOURS[0]).sum() > 150  # mean success over the noise levels
     student = json.loads((root / "student-cylindersmall-lift+phone-lift" / "config.json").read_text())

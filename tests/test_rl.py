@@ -17,6 +17,7 @@ from myodex.rl.config import config_differences
 from myodex.rl.evaluation import MODES
 from myodex.rl.run_dir import METRIC_COLUMNS
 from myodex.tasks import get_task, resolve_tasks
+from pngcheck import read_png
 
 TASKS = "mouse-lift,cylindersmall-lift"
 TINY_PPO = PPOConfig(samples_per_iteration=64, batch_size=32, n_epochs=2)
@@ -219,11 +220,16 @@ def test_cli_eval_json_plot_and_render(trained_run, tmp_path, capsys):
     rows = json.loads(capsys.readouterr().out)
     assert len(rows) == 1 and {"task", "success", "object_error", "orientation_error", "solved"} <= set(rows[0])
     assert main(["plot", str(trained_run), "--out", str(tmp_path / "curves.png")]) == 0
-    assert (tmp_path / "curves.png").stat().st_size > 10_000 and "curves.png" in capsys.readouterr().out
+    assert "curves.png" in capsys.readouterr().out
+    assert read_png(tmp_path / "curves.png", (1920, 540)).std() > 10  # a complete figure, not a blank page
     video = tmp_path / "rollout.mp4"
     assert main(["render", str(trained_run), "--task", "cylindersmall-lift", "--out", str(video), "--json"]) == 0
     metrics = json.loads(capsys.readouterr().out)
-    assert video.stat().st_size > 10_000 and metrics["video"] == str(video)
+    import imageio.v2 as imageio
+
+    frames = imageio.mimread(video, memtest=False)
+    assert metrics["video"] == str(video) and len(frames) == metrics["episode_length"] + 1  # the start, then every step
+    assert np.abs(frames[-1].astype(int) - frames[0].astype(int)).max() > 50  # the rollout moved something
     assert main(["eval", str(tmp_path / "missing.zip")]) == 2
     assert "missing.zip: no such checkpoint" in capsys.readouterr().err
 

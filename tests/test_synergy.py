@@ -1,3 +1,4 @@
+import csv
 import json
 
 import numpy as np
@@ -8,6 +9,7 @@ from myodex.analysis.synergy import (
 )
 from myodex.rl import PPOConfig, TrainConfig, TrainedPolicy, train
 from myodex.tasks import get_task
+from pngcheck import LINE_COLOURS, colour_pixels, read_png
 
 
 def _planted(k, steps=400, seed=0, w=None):
@@ -69,5 +71,24 @@ def test_analyse_writes_every_number(tiny_policy, tmp_path):
     assert len(policy["vaf"]) == 4 and all(0 <= v <= 100 for v in policy["vaf"]) and policy["vaf"][-1] >= policy["vaf"][0] - 1
     assert {"n_synergies_vaf80", "n_synergies_vaf90"} <= set(policy)
     assert data["similarity_groups"][0]["pairs"] == 1 and 0 <= data["similar_synergies_mean"] <= 3
-    for name in ("vaf.csv", "similarity.csv", "vaf.png", "similarity_0.png"):
-        assert (tmp_path / name).stat().st_size > 0
+    # the tables hold the numbers of synergy.json
+    with open(tmp_path / "vaf.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    assert [(r["policy"], int(r["k"])) for r in rows] == [(policy["policy"], k) for k in range(1, 5)]
+    np.testing.assert_allclose([float(r["vaf"]) for r in rows], policy["vaf"], atol=1e-4)
+    group = data["similarity_groups"][0]
+    with open(tmp_path / "similarity.csv", newline="") as handle:
+        pairs = list(csv.DictReader(handle))
+    assert [(p["group"], p["a"], p["b"]) for p in pairs] == [(group["group"], c["a"], c["b"]) for c in group["pair_counts"]]
+    np.testing.assert_allclose([float(p["similar_synergies_mean"]) for p in pairs], [c["mean"] for c in group["pair_counts"]],
+                               atol=1e-4)
+    # the figures are complete PNGs of their figure size that show the data
+    vaf_png = read_png(tmp_path / "vaf.png", (660, 440))  # 6 x 4 in at 110 dpi
+    assert colour_pixels(vaf_png, LINE_COLOURS[0]) > 150  # the policy's VAF curve (and its legend entry)
+    n = len(group["subjects"])
+    matrix_png = read_png(tmp_path / "similarity_0.png", (round((1.2 + 0.45 * n) * 110), round((0.8 + 0.45 * n) * 110)))
+    import matplotlib
+
+    for value in {v for row in group["matrix"] for v in row if v == v}:  # NaN: the diagonal, left blank
+        cell = matplotlib.colors.to_hex(matplotlib.colormaps["viridis"](value / group["synergies"]))
+        assert colour_pixels(matrix_png, cell, tolerance=3) > 200, (value, cell)  # its matrix cells in its colour

@@ -53,7 +53,7 @@ class EpisodeRenderer:
             pos = target_pos + self._rest + body_rot @ self.model.geom_pos[self._visual]
             ghost = scene.geoms[scene.ngeom]
             mujoco.mjv_initGeom(ghost, mujoco.mjtGeom.mjGEOM_MESH, np.zeros(3), pos, geom_rot.flatten(), GHOST_RGBA)
-            ghost.dataid = self.model.geom_dataid[self._visual]
+            ghost.dataid = 2 * self.model.geom_dataid[self._visual]  # scene meshes: 2 id (2 id + 1: convex hull)
             scene.ngeom += 1
         return self.renderer.render().copy()
 

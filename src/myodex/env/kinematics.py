@@ -3,7 +3,7 @@
 The batched physics returns only the state (qpos, qvel, act); the observation and reward need the
 pose of the object and of the wrist. Recomputing them here with numpy over the whole batch avoids a
 per-environment ``mj_kinematics`` call from Python. Semantics follow MuJoCo's ``mj_kinematics`` for
-hinge and slide joints (the only joint types in the MyoHand scene); ``tests/test_kinematics.py``
+hinge and slide joints (the only joint types in the MyoHand scene); ``tests/test_rotations_kinematics.py``
 checks the result against MuJoCo.
 """
 
