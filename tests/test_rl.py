@@ -406,6 +406,8 @@ def test_exploration_schedule_caps_the_policy_std(tmp_path):
                     final_log_std=-3.0, log_std_decay_samples=128)
     assert log_std_ceiling(ppo, 0) == -1.6 and log_std_ceiling(ppo, 64) == pytest.approx(-2.3)
     assert log_std_ceiling(ppo, 10_000) == -3.0 and log_std_ceiling(PPOConfig(), 10_000) is None
+    late = dataclasses.replace(ppo, log_std_decay_start=1000)
+    assert log_std_ceiling(late, 1000) == -1.6 and log_std_ceiling(late, 1064) == pytest.approx(-2.3)
     with pytest.raises(ValueError, match="must not exceed log_std_init"):
         PPOConfig(final_log_std=0.0)
     train(_tiny(iterations=4, eval_every=0, checkpoint_every=4, ppo=ppo), tmp_path, progress=False)

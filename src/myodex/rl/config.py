@@ -32,9 +32,11 @@ class PPOConfig:
     learning_rate: float = 1e-5  # TCDM experiments/agent/ppo.yaml; myosuite hydra_myo_sb3_ppo_config.yaml
     activation: str = "tanh"  # SB3 default, kept by TCDM's ActorCriticPolicy
     log_std_init: float = -1.6  # TCDM ppo.yaml (std 0.2)
-    # Exploration schedule: the policy's log std is capped by a line from log_std_init (sample 0) to
-    # final_log_std (at log_std_decay_samples, then constant). None: the std is learned freely (paper).
+    # Exploration schedule: the policy's log std is capped at log_std_init until log_std_decay_start
+    # samples, then by a line down to final_log_std over log_std_decay_samples more (then constant).
+    # None: the std is learned freely (paper).
     final_log_std: float | None = None
+    log_std_decay_start: int = 0
     log_std_decay_samples: int = 1_000_000
     max_grad_norm: float = 0.5  # SB3 default, kept by TCDM
     normalize_observations: bool = True  # myosuite agents/sb3_job_script.py: VecNormalize(norm_obs=True)
@@ -44,8 +46,8 @@ class PPOConfig:
         if self.final_log_std is not None and self.final_log_std > self.log_std_init:
             raise ValueError(f"final_log_std={self.final_log_std} must not exceed log_std_init={self.log_std_init}: "
                              "the schedule only shrinks exploration")
-        if self.log_std_decay_samples < 1:
-            raise ValueError("log_std_decay_samples must be >= 1")
+        if self.log_std_decay_samples < 1 or self.log_std_decay_start < 0:
+            raise ValueError("log_std_decay_samples must be >= 1 and log_std_decay_start >= 0")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}")
         if self.samples_per_iteration % self.batch_size:
@@ -61,7 +63,7 @@ def log_std_ceiling(ppo: PPOConfig, samples: int) -> float | None:
     """The exploration schedule's cap on the policy's log std after ``samples`` (None: no cap)."""
     if ppo.final_log_std is None:
         return None
-    progress = min(1.0, samples / ppo.log_std_decay_samples)
+    progress = min(1.0, max(0.0, samples - ppo.log_std_decay_start) / ppo.log_std_decay_samples)
     return ppo.log_std_init + progress * (ppo.final_log_std - ppo.log_std_init)
 
 

@@ -50,6 +50,8 @@ _HARDER_UPDATES = ("learning_rate=3e-5", "n_epochs=10", "batch_size=128", "clip_
 # Exploration annealed from std 0.2 to 0.05 over the first 1M samples: under the nonlinear muscle map,
 # zero-mean noise raises the mean excitation, so a stochastic policy's grip is not its mean action's.
 _ANNEALED = _HARDER_UPDATES + ("final_log_std=-3.0", "log_std_decay_samples=1000000")
+# The same decay, starting once exploration at full noise has had 0.5M samples to find the lift.
+_ANNEALED_LATE = _ANNEALED + ("log_std_decay_start=500000",)
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("paper", "the paper's PPO and reward (TCDM where it is silent) on myodex's physics defaults"),
@@ -64,6 +66,8 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("annealed", "'shaped-harder' with the exploration std annealed from 0.2 to 0.05 over the first 1M "
                        "samples, so the mean action keeps the grip the noisy policy learned",
            env=_SHAPED, ppo=_ANNEALED),
+    Recipe("annealed-late", "'annealed' with the decay starting at 0.5M samples (0.2 until then, 0.05 from 1.5M)",
+           env=_SHAPED, ppo=_ANNEALED_LATE),
 )}
 DEFAULT_RECIPE = "paper"
 
