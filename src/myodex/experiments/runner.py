@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -86,9 +87,26 @@ def execute(root: Path, run: Run, threads: int) -> int:
     command = [sys.executable, "-m", "myodex", "run", run.name, "--no-progress"]
     env = {**os.environ, "MYODEX_NUM_THREADS": str(threads), "OMP_NUM_THREADS": "1"}
     with open(directory / "log.txt", "a") as log:
-        log.write(f"\n$ {' '.join(command)}\n")
+        log.write(f"\n[{_node_name()}] $ {' '.join(command)}\n")
         log.flush()
-        return subprocess.run(command, cwd=root, stdout=log, stderr=subprocess.STDOUT, env=env).returncode
+        return subprocess.run(command, cwd=root, stdout=log, stderr=subprocess.STDOUT, env=env,
+                              preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None).returncode
+
+
+def _node_name() -> str:
+    """Where a run executes: the Ray node (in a Ray worker) or the host, for its log."""
+    ray = sys.modules.get("ray")
+    if ray is not None and ray.is_initialized():
+        return f"ray node {ray.get_runtime_context().get_node_id()[:12]} on {socket.gethostname()}"
+    return socket.gethostname()
+
+
+def _die_with_parent() -> None:
+    """Linux: the run ends when its launcher dies (a Ray worker killed with its node), so a retry of
+    the run never races an orphan in the same run directory."""
+    import ctypes
+
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
 def _write_status(root: Path, run: Run, state: str, **extra) -> None:
@@ -153,7 +171,8 @@ def _timed(launch, run: Run) -> tuple[int, float, str | None]:
 
 def _ray_launcher(address: str, root: Path, threads: int):
     """Each run is a Ray task (``threads`` CPUs) that runs the same subprocess on whichever node
-    Ray picks; a cluster therefore needs the run root on a shared filesystem."""
+    Ray picks; a cluster therefore needs the run root on a shared filesystem. A task whose worker or
+    node dies is retried by Ray (twice), and the retry resumes the run from its last checkpoint."""
     import ray
 
     if not ray.is_initialized():
@@ -161,7 +180,10 @@ def _ray_launcher(address: str, root: Path, threads: int):
             ray.init(include_dashboard=False, log_to_driver=False)
         else:
             ray.init(address=address, log_to_driver=False)
-    remote = ray.remote(num_cpus=threads)(execute)
+    # A task asking for more CPUs than any node has would wait forever: ask for what fits on one node.
+    largest = max((n["Resources"].get("CPU", 0) for n in ray.nodes() if n["Alive"]), default=1)
+    threads = max(1, min(threads, int(largest)))
+    remote = ray.remote(num_cpus=threads, max_retries=2)(execute)
 
     def launch(run: Run) -> int:
         return ray.get(remote.remote(root, run, threads))
