@@ -20,6 +20,10 @@ has the measurements behind every default here):
   the simulation cost; ``"myosuite"`` is as shipped.
 
 ``"myosuite"`` for all three (``PhysicsConfig.myosuite()``) reproduces the paper's scene exactly.
+
+The same options apply to the Adroit scene (``load_model(..., robot="adroit")``): ``compensated`` is
+TCDM's gravity compensation of the robot (``"myosuite"``: as gymnasium-robotics ships it, none), the
+collision and contact variants act on the same geoms (the robot's and the object's).
 """
 
 from __future__ import annotations
@@ -30,9 +34,8 @@ from typing import Literal
 
 import mujoco
 
-from myodex import assets
+from myodex.robots import DEFAULT_ROBOT, get_robot, robot_bodies
 
-ARM_ROOT_JOINT = "ARTx"  # the first shoulder translation: its body carries the whole arm chain
 BODY_GEOM = "body"  # full_body's visual torso mesh
 ARM_DAMPRATIO = 1.0  # shoulder servos critically damped (shipped: damping ratio ~0.35 once the 77 kg is gone)
 ARM_STIFFNESS_SCALE = 8.0  # shoulder servo gains x8: 1,400 N/m, within measured human arm endpoint stiffness
@@ -87,11 +90,12 @@ class PhysicsConfig:
 
 
 @functools.cache
-def load_model(object_name: str, physics: PhysicsConfig = PhysicsConfig()) -> mujoco.MjModel:
-    """Compiled hand+object scene, once per (object, physics) per process; treat it as read-only."""
-    spec = mujoco.MjSpec.from_string(assets.compose_model_xml(object_name))
+def load_model(object_name: str, physics: PhysicsConfig = PhysicsConfig(), robot: str = DEFAULT_ROBOT) -> mujoco.MjModel:
+    """Compiled robot+object scene, once per (object, physics, robot) per process; treat it as read-only."""
+    hand = get_robot(robot)
+    spec = hand.compose(object_name)
     if physics.arm_dynamics == "compensated":
-        _compensate_arm(spec)
+        hand.compensate_gravity(spec)
     if physics.object_collision == "contact":
         _collide_through_decomposition(spec, object_name)
     if physics.max_hull_vertices:
@@ -101,21 +105,10 @@ def load_model(object_name: str, physics: PhysicsConfig = PhysicsConfig()) -> mu
     return spec.compile()
 
 
-def _arm_bodies(spec: mujoco.MjSpec) -> list:
-    """The body that carries the shoulder joints and every body below it (arm, hand, fingers)."""
-    root = spec.joint(ARM_ROOT_JOINT).parent
-    bodies, stack = [], [root]
-    while stack:
-        body = stack.pop()
-        bodies.append(body)
-        stack.extend(body.bodies)
-    return bodies
-
-
-def _compensate_arm(spec: mujoco.MjSpec) -> None:
+def fix_myohand_shoulder(spec: mujoco.MjSpec) -> None:
+    """The MyoHand part of ``arm_dynamics="compensated"`` besides gravity compensation: the torso mesh's
+    spurious mass off the shoulder, its six servos stiffer and critically damped."""
     spec.geom(BODY_GEOM).mass = SPURIOUS_BODY_MASS
-    for body in _arm_bodies(spec):
-        body.gravcomp = 1.0
     for actuator in spec.actuators:  # the six shoulder position servos
         if actuator.name.startswith("A_AR"):
             actuator.gainprm[0] *= ARM_STIFFNESS_SCALE
@@ -152,7 +145,7 @@ def _grip_contacts(spec: mujoco.MjSpec, object_name: str, params: ContactParams)
     of the two geoms' coefficients, so the table-object contact is raised with the object's)."""
     spec.option.cone = getattr(mujoco.mjtCone, f"mjCONE_{params.cone.upper()}")
     spec.option.impratio = params.impratio
-    for geom in [*(g for b in _arm_bodies(spec) for g in b.geoms), *_object_geoms(spec, object_name)]:
+    for geom in [*(g for b in robot_bodies(spec) for g in b.geoms), *_object_geoms(spec, object_name)]:
         if _collides(geom):
             geom.friction[0] = params.friction
 

@@ -8,6 +8,7 @@ from typing import Literal
 import numpy as np
 
 from myodex.physics import PhysicsConfig
+from myodex.robots import DEFAULT_ROBOT, ROBOTS
 
 
 @dataclass(frozen=True)
@@ -36,6 +37,7 @@ class RewardConfig:
 
 @dataclass(frozen=True)
 class EnvConfig:
+    robot: str = DEFAULT_ROBOT  # a key of myodex.robots.ROBOTS: "myohand" or "adroit"
     reward: RewardConfig = field(default_factory=RewardConfig)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)  # PhysicsConfig.myosuite(): as shipped
     object_fail_distance: float = 0.25  # m, object to target (myosuite, TCDM)
@@ -56,8 +58,17 @@ class EnvConfig:
     object_position_noise: float = 0.0  # m, std of Gaussian noise on the *observed* object position
     num_threads: int | None = None  # physics threads; default: the cores this process may use
     substeps: int = 10  # 2 ms MuJoCo steps per 20 ms policy step
+    # Position-controlled robots (Adroit): "pregrasp": piecewise linear, -1 -> ctrlrange low, 0 -> the
+    # pre-grasp joint target, 1 -> ctrlrange high; "tcdm": TCDM's map, mid-range + a * half the ctrlrange.
+    position_action: Literal["pregrasp", "tcdm"] = "pregrasp"
 
     def __post_init__(self):
+        if self.robot not in ROBOTS:
+            raise ValueError(f"robot must be one of {sorted(ROBOTS)}, got {self.robot!r}")
+        if self.position_action not in ("pregrasp", "tcdm"):
+            raise ValueError(f"position_action must be 'pregrasp' or 'tcdm', got {self.position_action!r}")
+        if not ROBOTS[self.robot].muscles:
+            self._check_position_controlled()
         if self.muscle_action not in ("sigmoid", "affine", "hold"):
             raise ValueError(f"muscle_action must be 'sigmoid', 'affine' or 'hold', got {self.muscle_action!r}")
         if self.pregrasp not in ("shipped", "repaired"):
@@ -77,4 +88,15 @@ class EnvConfig:
         if self.time_encoding_dims % 2:
             raise ValueError("time_encoding_dims must be even (sin/cos pairs)")
 
-
+    def _check_position_controlled(self) -> None:
+        """Options that exist only for the MyoHand's muscles, shoulder or demonstrated joints say so."""
+        robot = ROBOTS[self.robot]
+        myohand_only = {
+            "muscle_action": self.muscle_action != "sigmoid", "observe_activations": self.observe_activations,
+            "arm_action_scale": self.arm_action_scale != 1.0, "reset='approach'": self.reset == "approach",
+            "reference_init (demonstrated MyoHand joints)": self.reference_init > 0,
+            "hand_pose_scale (demonstrated MyoHand joints)": self.reward.hand_pose_scale != 0,
+        }
+        for what, used in myohand_only.items():
+            if used:
+                robot.require_myohand(what)

@@ -1,4 +1,5 @@
-"""A single MyoDM environment with the gymnasium API (``gymnasium.make("myodex/<task>-v0")``)."""
+"""A single MyoDM environment with the gymnasium API (``gymnasium.make("myodex/<task>-v0")``, Adroit:
+``"myodex/adroit-<task>-v0"``)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 
 from myodex.env.config import EnvConfig
-from myodex.env.tracking import ACTION_SIZE, TrackingBatch
+from myodex.env.tracking import TrackingBatch
 from myodex.env.vec_env import spaces
 from myodex.overrides import override
 from myodex.tasks import get_task
@@ -44,8 +45,8 @@ class MyoDexEnv(gym.Env):
         if self._needs_reset:
             raise RuntimeError("call reset() before step() (the episode has ended or never started)")
         action = np.asarray(action, dtype=float)
-        if action.shape != (ACTION_SIZE,):
-            raise ValueError(f"action must have shape ({ACTION_SIZE},), got {action.shape}")
+        if action.shape != (self.batch.action_size,):
+            raise ValueError(f"action must have shape ({self.batch.action_size},), got {action.shape}")
         return self._finish(self.batch.step(action[None]))
 
     def step_kinematic(self):

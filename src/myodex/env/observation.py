@@ -8,7 +8,7 @@ import numpy as np
 
 from myodex import rotations
 
-HAND_DOF = 29
+HAND_DOF = 29  # the MyoHand's arm + hand joints (``Robot.robot_dofs``; the Adroit has 30)
 NUM_ARM = 6  # the shoulder dofs, first in qpos and in the actuators
 
 
@@ -17,16 +17,17 @@ class ObservationLayout:
     lookahead: tuple[int, ...]
     time_dims: int
     muscle_activations: int = 0  # 39 when the observation includes the muscles' activation state
+    robot_dofs: int = HAND_DOF  # arm + hand joints: 29 (MyoHand), 30 (Adroit)
 
     @property
     def parts(self) -> list[tuple[str, int]]:
         parts = [
-            ("hand_qpos", HAND_DOF),  # 6 arm + 23 hand joint positions
-            ("hand_qvel", HAND_DOF),
+            ("hand_qpos", self.robot_dofs),  # 6 arm + 23 (MyoHand) or 24 (Adroit) hand joint positions
+            ("hand_qvel", self.robot_dofs),
             ("object_pos", 3),  # object position, reference frame
             ("object_quat", 4),
             ("object_vel", 6),  # object joint velocities: 3 linear (m/s), 3 intrinsic-xyz angle rates
-            ("hand_to_object", 3),  # object COM minus wrist (lunate) COM, world frame
+            ("hand_to_object", 3),  # object COM minus wrist COM (MyoHand lunate, Adroit wrist), world frame
         ]
         for k in self.lookahead:
             parts.append((f"target_pos_error_{k}", 3))  # target(t+k) position minus object position
@@ -68,13 +69,13 @@ def build_observation(
     step: np.ndarray,
     activation: np.ndarray | None = None,  # (N, 39), when the layout observes muscle activations
 ) -> np.ndarray:
-    n = qpos.shape[0]
+    n, dofs = qpos.shape[0], layout.robot_dofs
     pieces = [
-        qpos[:, :HAND_DOF],
-        qvel[:, :HAND_DOF],
+        qpos[:, :dofs],
+        qvel[:, :dofs],
         object_pos,
         object_quat,
-        qvel[:, HAND_DOF : HAND_DOF + 6],
+        qvel[:, dofs : dofs + 6],
         hand_to_object,
     ]
     position_error = target_pos - object_pos[:, None, :]

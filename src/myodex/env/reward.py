@@ -15,21 +15,22 @@ def reward_terms(
     object_height: np.ndarray,  # (N,) m, reference frame
     target_height: np.ndarray,  # (N,)
     lift_threshold: np.ndarray,  # (N,) initial object height + lift_height
-    muscle_activation: np.ndarray,  # (N, 39) in [0, 1]
+    muscle_activation: np.ndarray,  # (N, 39) in [0, 1]; (N, 0) for a robot without muscles (no effort term)
     hand_object_distance: np.ndarray | None = None,  # (N,) m, object COM to wrist
     hand_pose_error: np.ndarray | None = None,  # (N,) rad^2, |q_hand - q_demonstrated(t)|^2
 ) -> dict[str, np.ndarray]:
     """Weighted terms; the reward is their sum. Terms with scale 0 are not computed (returned as 0)."""
     scales = config.scales()
     target_lifted = target_height >= lift_threshold
+    zero = np.zeros_like(position_error, dtype=float)
     tracking = np.exp(-config.position_sharpness * position_error - config.orientation_sharpness * orientation_error)
     unscaled = {
         "tracking": lambda: tracking,
         "lift": lambda: ((object_height >= lift_threshold) & target_lifted).astype(float),
-        "effort": lambda: -np.sqrt(np.mean(np.square(muscle_activation), axis=1)),
+        # Position-controlled robots have none: TCDM's ObjectMimic reward (Adroit) has no effort term.
+        "effort": lambda: -np.sqrt(np.mean(np.square(muscle_activation), axis=1)) if muscle_activation.shape[1] else zero,
         "lifted_tracking": lambda: tracking * target_lifted,
         "proximity": lambda: np.exp(-config.proximity_sharpness * hand_object_distance),
         "hand_pose": lambda: np.exp(-config.hand_pose_sharpness * hand_pose_error),
     }
-    zero = np.zeros_like(position_error, dtype=float)
     return {name: scales[name] * term() if scales[name] else zero.copy() for name, term in unscaled.items()}

@@ -1,8 +1,10 @@
 """The batched MyoDM object-tracking simulation: N environments, each bound to its own task.
 
-This is the one place where actions become muscle and shoulder controls, physics advances, and
-observation, reward, termination and the paper's metrics are computed, all vectorised over the
-batch. ``MyoDexVecEnv`` (stable-baselines3) and ``MyoDexEnv`` (gymnasium) are thin adapters.
+This is the one place where actions become controls (MyoHand: muscle excitations and shoulder
+targets; Adroit: joint position targets), physics advances, and observation, reward, termination
+and the paper's metrics are computed, all vectorised over the batch. One robot per batch
+(``EnvConfig.robot``, ``myodex.robots``). ``MyoDexVecEnv`` (stable-baselines3) and ``MyoDexEnv``
+(gymnasium) are thin adapters.
 """
 
 from __future__ import annotations
@@ -17,14 +19,15 @@ from myodex import physics, rotations
 from myodex.env.backend import RolloutBackend
 from myodex.env.config import EnvConfig
 from myodex.env.kinematics import BodyKinematics
-from myodex.env.muscle_hold import repaired_pregrasp, shipped_pregrasp, task_hold_activations
-from myodex.env.observation import HAND_DOF, NUM_ARM, ObservationLayout, build_observation
+from myodex.env.muscle_hold import task_hold_activations
+from myodex.env.observation import NUM_ARM, ObservationLayout, build_observation
 from myodex.env.reward import reward_terms
+from myodex.robots import ROBOTS, get_robot
 from myodex.tasks import CONTROL_DT, Task
 
-NUM_MUSCLES = 39
-ACTION_SIZE = NUM_ARM + NUM_MUSCLES
-WRIST_BODY = "lunate"  # myosuite's wrist reference for the hand-object distance
+NUM_MUSCLES = ROBOTS["myohand"].muscles
+ACTION_SIZE = ROBOTS["myohand"].action_size  # the MyoHand's; ``TrackingBatch.action_size`` is the batch's robot's
+WRIST_BODY = ROBOTS["myohand"].wrist_body  # myosuite's wrist reference for the hand-object distance
 OFF_TABLE_HEIGHT = 0.01  # m above its start height from which the object counts as off the table
 EXPECTATION_NODES = 16  # Gauss-Hermite nodes per action dimension for expected_controls
 
@@ -34,7 +37,7 @@ class Geometry(NamedTuple):
 
     object_pos: np.ndarray  # (N, 3)
     object_quat: np.ndarray  # (N, 4)
-    hand_to_object: np.ndarray  # (N, 3) object COM minus wrist COM
+    hand_to_object: np.ndarray  # (N, 3) object COM minus wrist COM (``Robot.wrist_body``)
     target_pos: np.ndarray  # (N, lookahead, 3)
     target_quat: np.ndarray  # (N, lookahead, 4)
 
@@ -54,12 +57,15 @@ class TrackingBatch:
         self.config = config or EnvConfig()
         self.env_tasks = list(env_tasks)
         self.num_envs = len(self.env_tasks)
-        models = [physics.load_model(task.object, self.config.physics) for task in self.env_tasks]
+        self.robot = get_robot(self.config.robot)
+        self.action_size = self.robot.action_size
+        models = [physics.load_model(task.object, self.config.physics, self.robot.name) for task in self.env_tasks]
         self.backend = RolloutBackend(models, self.config.num_threads)
         if abs(self.backend.timestep * self.config.substeps - CONTROL_DT) > 1e-12:
             raise ValueError(f"substeps * timestep must equal the reference step of {CONTROL_DT} s")
         self.layout = ObservationLayout(tuple(self.config.target_lookahead), self.config.time_encoding_dims,
-                                        NUM_MUSCLES if self.config.observe_activations else 0)
+                                        self.robot.muscles if self.config.observe_activations else 0,
+                                        self.robot.robot_dofs)
         self._setup_model_constants(models)
         self._setup_references()
         if self.config.muscle_action == "hold":
@@ -77,27 +83,31 @@ class TrackingBatch:
 
     # ------------------------------------------------------------------ setup
     def _setup_model_constants(self, models: list[mujoco.MjModel]) -> None:
-        model = models[0]
+        model, robot = models[0], self.robot
+        dofs = robot.robot_dofs
         names = [model.actuator(i).name for i in range(model.nu)]
-        if model.nu != ACTION_SIZE or not all(n.startswith("A_AR") for n in names[:NUM_ARM]):
-            raise ValueError(f"unexpected actuator layout {names[:8]}...")
-        muscle = model.actuator_dyntype[NUM_ARM:] == mujoco.mjtDyn.mjDYN_MUSCLE
-        if not muscle.all():
-            raise ValueError("actuators 6..44 must all be muscles")
+        if model.nu != robot.num_actuators or not all(n.startswith("A_AR") for n in names[:NUM_ARM]):
+            raise ValueError(f"unexpected actuator layout {names[:8]}... for robot {robot.name!r}")
+        muscle = model.actuator_dyntype == mujoco.mjtDyn.mjDYN_MUSCLE
+        if muscle.sum() != robot.muscles or not muscle[model.nu - robot.muscles:].all():
+            raise ValueError(f"robot {robot.name!r}: the last {robot.muscles} actuators must be its muscles")
         arm_joints = model.actuator_trnid[:NUM_ARM, 0]
         self._arm_half_range = (model.jnt_range[arm_joints, 1] - model.jnt_range[arm_joints, 0]) / 2
         self._arm_ctrl_range = model.actuator_ctrlrange[:NUM_ARM].copy()
-        self._hand_range = model.jnt_range[:HAND_DOF].copy()
-        self._wrist = BodyKinematics(model, WRIST_BODY)
+        self._ctrl_range = model.actuator_ctrlrange.copy()
+        if not robot.muscles:  # every actuator a joint servo: the qpos index of its joint
+            self._actuated_qpos = model.jnt_qposadr[model.actuator_trnid[:, 0]]
+        self._hand_range = model.jnt_range[:dofs].copy()
+        self._wrist = BodyKinematics(model, robot.wrist_body)
         # The object body hangs from the world by 3 slides + 3 hinges in every scene; only its
         # name and inertial offset differ between objects.
         self._object = BodyKinematics(model, self.env_tasks[0].object)
         self._object_rest = model.body_pos[model.body(self.env_tasks[0].object).id].copy()
         self._object_com_offset = np.array([m.body_ipos[m.body(t.object).id] for m, t in zip(models, self.env_tasks)])
-        self._object_qpos = slice(HAND_DOF, HAND_DOF + 6)
+        self._object_qpos = slice(dofs, dofs + 6)
         for m, t in zip(models, self.env_tasks):
             body = m.body(t.object).id
-            if m.body_jntnum[body] != 6 or m.body_jntadr[body] != HAND_DOF or not np.allclose(m.body_pos[body], self._object_rest):
+            if m.body_jntnum[body] != 6 or m.body_jntadr[body] != dofs or not np.allclose(m.body_pos[body], self._object_rest):
                 raise ValueError(f"object '{t.object}' is not mounted like the other objects")
 
     def _setup_references(self) -> None:
@@ -114,13 +124,10 @@ class TrackingBatch:
             pos.append(p)
             quat.append(q)
             hand.append(ref.hand_qpos_at(steps * CONTROL_DT))
-            if self.config.pregrasp == "repaired":
-                init_qpos.append(repaired_pregrasp(task.name, self.config.physics))
-            else:
-                init_qpos.append(shipped_pregrasp(task.name, self.backend.nq))
+            init_qpos.append(self.robot.pregrasp(task.name, self.config))
             lift.append(ref.init_object_pos[2] + self.config.reward.lift_height)
         self._target_pos, self._target_quat = np.array(pos), np.array(quat)
-        self._reference_hand = np.array(hand)  # (tasks, steps, 29) demonstrated hand (reference `robot`)
+        self._reference_hand = np.array(hand)  # (tasks, steps, 29) demonstrated MyoHand joints (reference `robot`)
         self.horizon = horizons[self.task_index]
         self._init_qpos = np.array(init_qpos)[self.task_index]
         self._lift_threshold = np.array(lift)[self.task_index]
@@ -149,12 +156,13 @@ class TrackingBatch:
                     start[k] = self._rngs[i].integers(1, self.horizon[i])
             chosen = np.flatnonzero(start)
             tasks, steps = self.task_index[env_ids[chosen]], start[chosen]
-            qpos[chosen, :HAND_DOF] = np.clip(self._reference_hand[tasks, steps], *self._hand_range.T)
+            qpos[chosen, :self.robot.robot_dofs] = np.clip(self._reference_hand[tasks, steps], *self._hand_range.T)
             qpos[chosen, self._object_qpos] = np.concatenate(
                 [self._target_pos[tasks, steps], rotations.to_intrinsic_xyz(self._target_quat[tasks, steps])], axis=1)
         if self.config.init_qpos_noise > 0:
-            noise = np.array([self._rngs[i].uniform(-1, 1, HAND_DOF) for i in env_ids]).reshape(len(env_ids), HAND_DOF)
-            qpos[:, :HAND_DOF] = np.clip(qpos[:, :HAND_DOF] + self.config.init_qpos_noise * noise, *self._hand_range.T)
+            dofs = self.robot.robot_dofs
+            noise = np.array([self._rngs[i].uniform(-1, 1, dofs) for i in env_ids]).reshape(len(env_ids), dofs)
+            qpos[:, :dofs] = np.clip(qpos[:, :dofs] + self.config.init_qpos_noise * noise, *self._hand_range.T)
         self.backend.set_state(env_ids, qpos)
         if self.config.reset == "approach":
             at_start = start == 0
@@ -173,7 +181,7 @@ class TrackingBatch:
         the plan and muscles relaxed. The hand then sits exactly at the pre-grasp at rest, the clock
         restarts at 0 and the policy takes over with the object where the approach left it.
         """
-        hand = slice(0, HAND_DOF)
+        hand = slice(0, self.robot.robot_dofs)
         rest = np.clip(np.zeros_like(pregrasp[:, hand]), *self._hand_range.T)
         rest[:, :NUM_ARM] = pregrasp[:, :NUM_ARM]
         rest[:, 2] = np.clip(rest[:, 2] + self.config.approach_lift, *self._hand_range[2])
@@ -200,14 +208,27 @@ class TrackingBatch:
         self._noise_rngs = [np.random.default_rng(None if seed is None else [seed + i, 1]) for i in range(self.num_envs)]
 
     def controls(self, actions: np.ndarray) -> np.ndarray:
-        """Map actions in [-1, 1] to MuJoCo controls: shoulder position targets and muscle excitations."""
+        """Map actions in [-1, 1] to MuJoCo controls: shoulder position targets and muscle excitations
+        (MyoHand) or joint position targets (Adroit)."""
         actions = np.asarray(actions, dtype=float)
-        if actions.shape != (self.num_envs, ACTION_SIZE):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {ACTION_SIZE}), got {actions.shape}")
+        if actions.shape != (self.num_envs, self.action_size):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {self.action_size}), got {actions.shape}")
         if not np.isfinite(actions).all():
             bad = np.unique(np.argwhere(~np.isfinite(actions))[:, 0])
             raise ValueError(f"non-finite action for environment(s) {bad.tolist()}")
         actions = np.clip(actions, -1.0, 1.0)
+        return self._muscle_controls(actions) if self.robot.muscles else self._position_controls(actions)
+
+    def _position_controls(self, actions: np.ndarray) -> np.ndarray:
+        """Joint position targets, linear in the action on each side of its centre (TCDM maps onto
+        ctrlrange; ``position_action="pregrasp"`` centres it on the pre-grasp so that 0 holds it)."""
+        low, high = self._ctrl_range[:, 0], self._ctrl_range[:, 1]
+        if self.config.position_action == "tcdm":
+            return (low + high) / 2 + actions * (high - low) / 2
+        centre = np.clip(self._init_qpos[:, self._actuated_qpos], low, high)
+        return np.where(actions >= 0, centre + actions * (high - centre), centre + actions * (centre - low))
+
+    def _muscle_controls(self, actions: np.ndarray) -> np.ndarray:
         ctrl = np.empty_like(actions)
         arm_target = self._init_qpos[:, :NUM_ARM] + actions[:, :NUM_ARM] * self.config.arm_action_scale * self._arm_half_range
         ctrl[:, :NUM_ARM] = np.clip(arm_target, self._arm_ctrl_range[:, 0], self._arm_ctrl_range[:, 1])
@@ -285,8 +306,12 @@ class TrackingBatch:
             object_pos, hand_to_object = object_pos + noise, hand_to_object + noise
         return build_observation(
             self.layout, self.backend.qpos, self.backend.qvel, object_pos, geometry.object_quat, hand_to_object,
-            geometry.target_pos, geometry.target_quat, self.step_count, self.backend.act[:, -NUM_MUSCLES:],
+            geometry.target_pos, geometry.target_quat, self.step_count, self._muscle_activation(),
         )
+
+    def _muscle_activation(self) -> np.ndarray:
+        """(N, muscles) activation state; (N, 0) for a robot without muscles."""
+        return self.backend.act[:, self.backend.na - self.robot.muscles:]
 
     # ------------------------------------------------------------------ stepping
     def step(self, actions: np.ndarray) -> StepResult:
@@ -317,10 +342,10 @@ class TrackingBatch:
         hand_pose_error = None
         if self.config.reward.hand_pose_scale:
             reference = self._reference_hand[self.task_index, np.minimum(self.step_count, self._reference_hand.shape[1] - 1)]
-            hand_pose_error = np.sum(np.square(self.backend.qpos[:, :HAND_DOF] - reference), axis=1)
+            hand_pose_error = np.sum(np.square(self.backend.qpos[:, :self.robot.robot_dofs] - reference), axis=1)
         terms = reward_terms(
             self.config.reward, position_error, orientation_error, object_pos[:, 2], tgt_pos[:, 2],
-            self._lift_threshold, self.backend.act[:, -NUM_MUSCLES:],
+            self._lift_threshold, self._muscle_activation(),
             hand_object_distance=np.linalg.norm(hand_to_object, axis=1), hand_pose_error=hand_pose_error,
         )
         reward = sum(terms.values())

@@ -10,13 +10,13 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvObs, VecEnvStepReturn
 
 from myodex.env.config import EnvConfig
-from myodex.env.tracking import ACTION_SIZE, TrackingBatch
+from myodex.env.tracking import TrackingBatch
 from myodex.tasks import Task
 
 
 def spaces(batch: TrackingBatch) -> tuple[gym.spaces.Box, gym.spaces.Box]:
     observation = gym.spaces.Box(-np.inf, np.inf, shape=(batch.layout.size,), dtype=np.float32)
-    action = gym.spaces.Box(-1.0, 1.0, shape=(ACTION_SIZE,), dtype=np.float32)
+    action = gym.spaces.Box(-1.0, 1.0, shape=(batch.action_size,), dtype=np.float32)
     return observation, action
 
 
@@ -55,7 +55,7 @@ class MyoDexVecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise RuntimeError("step_wait() called without step_async()")
-        result = self.batch.step(np.asarray(self._actions).reshape(self.num_envs, ACTION_SIZE))
+        result = self.batch.step(np.asarray(self._actions).reshape(self.num_envs, self.batch.action_size))
         self._actions = None
         done = result.terminated | result.truncated
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]

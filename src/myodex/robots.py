@@ -1,0 +1,170 @@
+"""The robot seam: what differs between the musculoskeletal MyoHand and the robotic Adroit hand.
+
+Tasks, observation, reward, metrics, training and analysis are shared; a ``Robot`` says how its scene
+is composed, how many joints lead qpos (the object's six follow), how actions become controls
+(muscle excitations or joint position targets), which body is the wrist, where its pre-grasps come
+from and what its effort term is. ``EnvConfig.robot`` names one (``myodex.make_env(task, robot="adroit")``,
+CLI ``--robot adroit`` or ``--env robot=adroit``). docs/adroit.md has the Adroit choices and numbers.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from dataclasses import dataclass
+from importlib import resources
+
+import mujoco
+import numpy as np
+
+from myodex import assets
+
+ARM_ROOT_JOINT = "ARTx"  # both robots: the first arm translation; its body carries the whole arm chain
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A hand on a 6-DoF arm, both ahead of the object in qpos and in the actuators."""
+
+    name: str
+    summary: str
+    robot_dofs: int  # arm + hand joints, first in qpos (the object's 3 slides + 3 hinges follow)
+    num_actuators: int  # = the action size; the first ``arm_dofs`` drive the arm
+    muscles: int  # muscle actuators, last among the actuators (0: position-controlled)
+    wrist_body: str  # the hand-object distance (termination, observation) is measured from its COM
+    pregrasp_source: str  # where the pre-grasps come from (docs)
+    arm_dofs: int = 6
+
+    @property
+    def action_size(self) -> int:
+        return self.num_actuators
+
+    def compose(self, object_name: str) -> mujoco.MjSpec:
+        """The robot + table + ``object_name`` scene, before any ``PhysicsConfig`` variant."""
+        raise NotImplementedError
+
+    def compensate_gravity(self, spec: mujoco.MjSpec) -> None:
+        """``arm_dynamics="compensated"``: MuJoCo body gravity compensation on the robot (and fixes)."""
+        for body in robot_bodies(spec):
+            body.gravcomp = 1.0
+
+    def pregrasp(self, task_name: str, config) -> np.ndarray:
+        """The task's start qpos (robot and object) under ``config`` (an ``EnvConfig``)."""
+        raise NotImplementedError
+
+    def require_myohand(self, what: str) -> None:
+        """Muscle-only features (synergies, muscle warm start, demonstrated MyoHand joints) say so."""
+        if self.muscles == 0:
+            raise ValueError(f"{what} needs the MyoHand (robot='myohand'); robot {self.name!r} has no muscles")
+
+
+def robot_bodies(spec: mujoco.MjSpec) -> list:
+    """The body that carries the arm joints and every body below it (arm, hand, fingers)."""
+    root = spec.joint(ARM_ROOT_JOINT).parent
+    bodies, stack = [], [root]
+    while stack:
+        body = stack.pop()
+        bodies.append(body)
+        stack.extend(body.bodies)
+    return bodies
+
+
+# ---------------------------------------------------------------------------------------- MyoHand
+@dataclass(frozen=True)
+class MyoHand(Robot):
+    def compose(self, object_name: str) -> mujoco.MjSpec:
+        return mujoco.MjSpec.from_string(assets.compose_model_xml(object_name))
+
+    def compensate_gravity(self, spec: mujoco.MjSpec) -> None:
+        """Also drop the 77 kg torso mesh off the shoulder and stiffen and damp its six servos
+        (``myodex.physics``, docs/environment.md "Physics")."""
+        from myodex import physics
+
+        super().compensate_gravity(spec)
+        physics.fix_myohand_shoulder(spec)
+
+    def pregrasp(self, task_name: str, config) -> np.ndarray:
+        from myodex.env.muscle_hold import repaired_pregrasp, shipped_pregrasp
+
+        if config.pregrasp == "repaired":
+            return repaired_pregrasp(task_name, config.physics)
+        return shipped_pregrasp(task_name, self.robot_dofs + 6)
+
+
+# ----------------------------------------------------------------------------------------- Adroit
+# TCDM's Adroit (tcdm/envs/assets/robots/adroit): the gymnasium-robotics arm and hand with wider arm
+# ranges and plain position servos. gymnasium's own arm actuators (gain 500, bias -200) do not reach
+# their target, so they are replaced. kp in N/m (slides) and N m/rad (hinges).
+ADROIT_ARM_RANGES = {"ARTx": (-0.25, 0.25), "ARTy": (-0.2, 0.1), "ARTz": (-0.3, 0.5),
+                     "ARRx": (-1.75, 1.75), "ARRy": (-1.75, 1.75), "ARRz": (-2.5, 2.5)}
+ADROIT_ARM_KP = {"ARTx": 175.0, "ARTy": 175.0, "ARTz": 175.0, "ARRx": 150.0, "ARRy": 150.0, "ARRz": 150.0}
+ADROIT_WRIST_KP = 5.0  # WRJ1, WRJ0 (gymnasium: 10)
+ADROIT_FINGER_KP = 1.0  # every finger and thumb joint (as gymnasium)
+ADROIT_THJ4_RANGE = (-1.0, 1.0)  # TCDM's ctrlrange for the thumb base (gymnasium leaves the default -1 1)
+ADROIT_REMOVED_BODIES = ("Object", "vive_tracker")  # the relocate task's ball and its mocap tracker
+ADROIT_REMOVED_SITES = ("target",)
+ADROIT_PREGRASPS = "adroit_pregrasps.json"  # package data (myodex/data), written by scripts/adroit_pregrasps.py
+
+
+@dataclass(frozen=True)
+class Adroit(Robot):
+    def compose(self, object_name: str) -> mujoco.MjSpec:
+        """gymnasium-robotics' Adroit relocate scene with its ball, target and mocap removed, TCDM's arm
+        ranges and position servos, no sensors (nothing reads them), and the MyoDM object attached
+        exactly where the MyoHand scene has it (both tables' tops are at z = 0)."""
+        spec = mujoco.MjSpec.from_string(assets.adroit_model_xml())
+        for name in ADROIT_REMOVED_BODIES:
+            spec.delete(spec.body(name))
+        for name in ADROIT_REMOVED_SITES:
+            spec.delete(spec.site(name))
+        for sensor in list(spec.sensors):
+            spec.delete(sensor)
+        for joint, (low, high) in ADROIT_ARM_RANGES.items():
+            spec.joint(joint).range = [low, high]
+        for actuator in spec.actuators:
+            joint = actuator.target
+            kp = ADROIT_ARM_KP.get(joint, ADROIT_WRIST_KP if joint.startswith("WR") else ADROIT_FINGER_KP)
+            if joint in ADROIT_ARM_RANGES:
+                actuator.ctrlrange = list(ADROIT_ARM_RANGES[joint])
+            elif joint == "THJ4":
+                actuator.ctrlrange = list(ADROIT_THJ4_RANGE)
+            actuator.set_to_position(kp=kp)
+        objects = mujoco.MjSpec.from_string(assets.object_model_xml(object_name))
+        spec.worldbody.add_frame().attach_body(objects.body(object_name), "", "")
+        return spec
+
+    def pregrasp(self, task_name: str, config) -> np.ndarray:
+        if config.pregrasp != "repaired":
+            raise ValueError(f"pregrasp={config.pregrasp!r}: no Adroit pre-grasp ships; the Adroit uses the "
+                             f"retargeted ones ({ADROIT_PREGRASPS}, the default pregrasp='repaired')")
+        stored = adroit_pregrasps()
+        if task_name not in stored:
+            raise ValueError(f"task {task_name!r} has no Adroit pre-grasp; `myodex tasks --robot adroit` lists "
+                             f"the {len(stored)} that do (scripts/adroit_pregrasps.py makes them)")
+        return np.array(stored[task_name]["qpos"], dtype=float)
+
+
+@functools.cache
+def adroit_pregrasps() -> dict[str, dict]:
+    """Task name -> {"qpos": 36 values, "residual_mm": ..., ...} from the package data (empty if absent)."""
+    path = resources.files("myodex") / "data" / ADROIT_PREGRASPS
+    if not path.is_file():
+        return {}
+    return json.loads(path.read_text())["tasks"]
+
+
+ROBOTS: dict[str, Robot] = {r.name: r for r in (
+    MyoHand("myohand", "MyoHand: 6 shoulder + 23 hand joints, 6 shoulder servos + 39 muscles (myosuite)",
+            robot_dofs=29, num_actuators=45, muscles=39, wrist_body="lunate",
+            pregrasp_source="the reference file's robot_init, repaired (or shipped)"),
+    Adroit("adroit", "Adroit: 6-DoF arm + 24-DoF hand, 30 position servos (gymnasium-robotics, TCDM's control)",
+           robot_dofs=30, num_actuators=30, muscles=0, wrist_body="wrist",
+           pregrasp_source=f"retargeted from the MyoHand's repaired pre-grasp (myodex/data/{ADROIT_PREGRASPS})"),
+)}
+DEFAULT_ROBOT = "myohand"
+
+
+def get_robot(name: str) -> Robot:
+    if name not in ROBOTS:
+        raise ValueError(f"unknown robot {name!r}; choose one of {sorted(ROBOTS)}")
+    return ROBOTS[name]
