@@ -1,4 +1,4 @@
-"""myodex: the MyoDM task suite and the MyoDex multi-task prior on the musculoskeletal MyoHand."""
+"""myodex: the MyoDM task suite and the MyoDex multi-task prior on the musculoskeletal MyoHand (and AdroitDex on Adroit)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,8 @@ __version__ = "0.1.0"
 
 
 def make_env(task: str, seed: int | None = None, **config: Any):
-    """One gymnasium environment for ``task`` (e.g. ``"airplane-fly1"``); options as in ``EnvConfig``."""
+    """One gymnasium environment for ``task`` (e.g. ``"airplane-fly1"``); options as in ``EnvConfig``
+    (``robot="adroit"`` for the Adroit hand)."""
     from myodex.env import EnvConfig, MyoDexEnv
     from myodex.overrides import override
 
@@ -35,14 +36,18 @@ def make_vec_env(tasks: str | Sequence[str], num_envs: int, seed: int = 0, **con
 
 
 def _register_gym_envs() -> None:
+    """``myodex/<task>-v0`` (MyoHand) for every task, ``myodex/adroit-<task>-v0`` for every task with an
+    Adroit pre-grasp."""
     import gymnasium as gym
 
+    from myodex.robots import adroit_pregrasps
     from myodex.tasks import all_tasks
 
-    for name in all_tasks():
-        env_id = f"myodex/{name}-v0"
+    ids = {f"myodex/{name}-v0": {"task": name} for name in all_tasks()}
+    ids.update({f"myodex/adroit-{name}-v0": {"task": name, "robot": "adroit"} for name in adroit_pregrasps()})
+    for env_id, kwargs in ids.items():
         if env_id not in gym.registry:  # episodes end themselves at the end of the reference
-            gym.register(id=env_id, entry_point="myodex.env.gym_env:MyoDexEnv", kwargs={"task": name})
+            gym.register(id=env_id, entry_point="myodex.env.gym_env:MyoDexEnv", kwargs=kwargs)
 
 
 _register_gym_envs()

@@ -44,7 +44,7 @@ def measure_env_throughput(tasks, num_envs: int = 32, seconds: float = 10.0, see
     ceiling = RolloutBackend(batch.backend.models, batch.backend.num_threads)
     substeps = batch.config.substeps
     rng = np.random.default_rng(seed)
-    actions = rng.uniform(-1, 1, (64, num_envs, ACTION_SIZE)).astype(np.float32)
+    actions = rng.uniform(-1, 1, (64, num_envs, batch.action_size)).astype(np.float32)
     controls = np.stack([batch.controls(a) for a in actions])
     vec_env.reset()
     counts, elapsed = np.zeros(2), np.zeros(2)

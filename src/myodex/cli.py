@@ -12,24 +12,35 @@ from typing import Sequence
 
 
 def _cmd_tasks(args: argparse.Namespace) -> int:
+    from myodex.robots import adroit_pregrasps, get_robot
     from myodex.tasks import resolve_tasks
 
+    robot = get_robot(args.robot)
+    retargeted = adroit_pregrasps() if robot.name == "adroit" else None
     rows = []
     for task in resolve_tasks(args.set):
+        if retargeted is not None and task.name not in retargeted:
+            continue  # no Adroit pre-grasp for it (scripts/adroit_pregrasps.py)
         pos_std, rot_std = task.spread
-        rows.append({
+        row = {
             "name": task.name, "object": task.object, "horizon": task.horizon,
             "duration": round(task.duration, 3), "position_spread_m": round(pos_std, 5),
             "rotation_spread_rad": round(rot_std, 5),
-        })
+        }
+        if retargeted is not None:
+            residual = list(retargeted[task.name]["residual_mm"].values())
+            row["retarget_residual_mm"] = round(sum(residual) / len(residual), 2)
+        rows.append(row)
     if args.json:
         print(json.dumps(rows, indent=1))
         return 0
-    print(f"{'task':26s} {'object':15s} {'horizon':>7s} {'dur (s)':>7s} {'pos std (m)':>11s} {'rot std (rad)':>13s}")
+    extra = f" {'retarget (mm)':>13s}" if retargeted is not None else ""
+    print(f"{'task':26s} {'object':15s} {'horizon':>7s} {'dur (s)':>7s} {'pos std (m)':>11s} {'rot std (rad)':>13s}{extra}")
     for r in rows:
+        extra = f" {r['retarget_residual_mm']:13.1f}" if retargeted is not None else ""
         print(f"{r['name']:26s} {r['object']:15s} {r['horizon']:7d} {r['duration']:7.2f} "
-              f"{r['position_spread_m']:11.4f} {r['rotation_spread_rad']:13.4f}")
-    print(f"{len(rows)} tasks")
+              f"{r['position_spread_m']:11.4f} {r['rotation_spread_rad']:13.4f}{extra}")
+    print(f"{len(rows)} tasks" + (f" with an Adroit pre-grasp (mean keypoint residual in mm)" if retargeted is not None else ""))
     return 0
 
 
@@ -38,9 +49,11 @@ def _cmd_bench_env(args: argparse.Namespace) -> int:
     from myodex.env import EnvConfig
     from myodex.physics import PhysicsConfig
     from myodex.overrides import apply_overrides
+    from myodex.robots import get_robot
 
     config = apply_overrides(EnvConfig(), args.env)
     if args.compare_physics:
+        get_robot(config.robot).require_myohand("--compare-physics (myosuite's scene, a scripted muscle squeeze)")
         configs = {"this": config, "myosuite": dataclasses.replace(config, physics=PhysicsConfig.myosuite())}
         rows = compare_physics(args.tasks, configs, num_envs=args.num_envs, seconds=args.seconds, seed=args.seed)
         _print_physics_comparison(rows, config.physics, args.json)
@@ -84,7 +97,7 @@ def _print_episode(label: str, metrics: dict, frames: list, as_json: bool) -> No
 def _record(task, step, batch, video: str | None) -> tuple[dict, list]:
     from myodex.render import EpisodeRenderer, record_episode, write_video
 
-    renderer = EpisodeRenderer(task, batch.config.physics) if video else None
+    renderer = EpisodeRenderer(task, batch.config.physics, robot=batch.config.robot) if video else None
     metrics, frames = record_episode(batch, step, renderer)
     if renderer is not None:
         renderer.close()
@@ -92,17 +105,32 @@ def _record(task, step, batch, video: str | None) -> tuple[dict, list]:
     return metrics, frames
 
 
+class _RobotOption(argparse.Action):
+    """``--robot NAME``: the same as ``--env robot=NAME`` (appended to the command's ``--env`` list)."""
+
+    def __call__(self, parser, namespace, value, option_string=None):
+        setattr(namespace, "env", [*(getattr(namespace, "env", None) or []), f"robot={value}"])
+
+
+def _robot_option(parser: argparse.ArgumentParser) -> None:
+    """``--robot`` on a command with ``--env`` (call after adding ``--env``)."""
+    from myodex.robots import ROBOTS
+
+    parser.add_argument("--robot", action=_RobotOption, dest="env", default=argparse.SUPPRESS, choices=sorted(ROBOTS),
+                        metavar="NAME", help=f"robot: {' or '.join(sorted(ROBOTS))} (default myohand; = --env robot=NAME)")
+
+
 def _cmd_play(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from myodex.env import ACTION_SIZE, TrackingBatch
+    from myodex.env import TrackingBatch
 
     from myodex.env import EnvConfig
     from myodex.overrides import apply_overrides
 
     task = _single_task(args.task)
     batch = TrackingBatch([task], apply_overrides(EnvConfig(), args.env), seed=args.seed)
-    zero = np.zeros((1, ACTION_SIZE))
+    zero = np.zeros((1, batch.action_size))
     step = (lambda _: batch.step_kinematic()) if args.kinematic else (lambda _: batch.step(zero))
     metrics, frames = _record(task, step, batch, args.video)
     mode = "kinematic reference" if args.kinematic else "physics, zero action"
@@ -338,6 +366,7 @@ def build_parser() -> argparse.ArgumentParser:
     tasks = sub.add_parser("tasks", help="list tasks with horizon, duration and displacement spread")
     tasks.add_argument("--set", default="all", help="task set, task name or comma list (default: all)")
     tasks.add_argument("--json", action="store_true")
+    tasks.add_argument("--robot", default="myohand", help="adroit: only tasks with an Adroit pre-grasp, with its residual")
     tasks.set_defaults(func=_cmd_tasks)
 
     bench = sub.add_parser("bench", help="benchmarks")
@@ -351,6 +380,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench_env.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override (repeatable)")
     bench_env.add_argument("--compare-physics", action="store_true",
                            help="physics steps/s of these settings vs myosuite's scene, random and grasp-like controls")
+    _robot_option(bench_env)
     bench_env.set_defaults(func=_cmd_bench_env)
 
     play = sub.add_parser("play", help="play one episode and print the paper's metrics")
@@ -361,6 +391,7 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--seed", type=int, default=0)
     play.add_argument("--json", action="store_true")
     play.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override (repeatable)")
+    _robot_option(play)
     play.set_defaults(func=_cmd_play)
 
     recipes = sub.add_parser("recipes", help="the named training recipes and every setting each one changes")
@@ -372,6 +403,7 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--out", required=True, help="where the plan goes (.npz: actions + metrics)")
     plan.add_argument("--recipe", default=DEFAULT_RECIPE, help="environment settings of this recipe")
     plan.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override (repeatable)")
+    _robot_option(plan)
     plan.add_argument("--plan", action="append", default=[], metavar="KEY=VALUE",
                       help="PlanConfig override (repeatable): knots, population, elites, iterations, ...")
     plan.add_argument("--quiet", action="store_true")
@@ -426,6 +458,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--out", help="also write the JSON rows to this file")
     evaluate.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
                           help="EnvConfig override on the checkpoint's own (repeatable), e.g. arm_dynamics=myosuite")
+    _robot_option(evaluate)
     evaluate.set_defaults(func=_cmd_eval)
 
     render = sub.add_parser("render", help="offscreen video of a policy rollout, target drawn as a ghost")
@@ -436,6 +469,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--seed", type=int, default=0)
     render.add_argument("--json", action="store_true")
     render.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override (repeatable)")
+    _robot_option(render)
     render.set_defaults(func=_cmd_render)
 
     experiment = sub.add_parser("experiment", help="the paper's experiments: run a spec, show its status")
@@ -503,6 +537,7 @@ def _training_options(parser: argparse.ArgumentParser) -> None:
                         help="iterations between resumable checkpoints")
     parser.add_argument("--checkpoint-at", type=_int_list, default=(), help="iterations whose checkpoints are kept, e.g. 2500,7500,12500")
     parser.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override (repeatable)")
+    _robot_option(parser)
     parser.add_argument("--ppo", action="append", default=[], metavar="KEY=VALUE", help="PPOConfig override (repeatable)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 

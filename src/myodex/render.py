@@ -20,10 +20,12 @@ GHOST_RGBA = np.array([0.2, 0.9, 0.3, 0.35], dtype=np.float32)
 
 
 class EpisodeRenderer:
-    def __init__(self, task: Task, physics_config: physics.PhysicsConfig, width: int = 480, height: int = 360):
+    def __init__(self, task: Task, physics_config: physics.PhysicsConfig, width: int = 480, height: int = 360,
+                 robot: str = "myohand"):
         self.task = task
-        self.model = copy.copy(physics.load_model(task.object, physics_config))  # private copy: visual tweaks only
-        self.model.geom_rgba[self.model.geom("body").id, 3] = 0.0  # hide the torso mesh, as myosuite does
+        self.model = copy.copy(physics.load_model(task.object, physics_config, robot))  # private copy: visual tweaks only
+        if robot == "myohand":
+            self.model.geom_rgba[self.model.geom("body").id, 3] = 0.0  # hide the torso mesh, as myosuite does
         self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, width)
         self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, height)
         self.data = mujoco.MjData(self.model)

@@ -158,7 +158,7 @@ ROBOTS: dict[str, Robot] = {r.name: r for r in (
             robot_dofs=29, num_actuators=45, muscles=39, wrist_body="lunate",
             pregrasp_source="the reference file's robot_init, repaired (or shipped)"),
     Adroit("adroit", "Adroit: 6-DoF arm + 24-DoF hand, 30 position servos (gymnasium-robotics, TCDM's control)",
-           robot_dofs=30, num_actuators=30, muscles=0, wrist_body="wrist",
+           robot_dofs=30, num_actuators=30, muscles=0, wrist_body="palm",
            pregrasp_source=f"retargeted from the MyoHand's repaired pre-grasp (myodex/data/{ADROIT_PREGRASPS})"),
 )}
 DEFAULT_ROBOT = "myohand"

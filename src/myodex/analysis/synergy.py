@@ -31,6 +31,7 @@ import numpy as np
 from myodex.env.rollout import rollout
 from myodex.env.tracking import NUM_MUSCLES, TrackingBatch
 from myodex.rl.policy import TrainedPolicy
+from myodex.robots import get_robot
 from myodex.tasks import Task
 
 SIMILARITY_THRESHOLD = 0.8
@@ -39,6 +40,7 @@ SIMILARITY_THRESHOLD = 0.8
 def record_activations(policy: TrainedPolicy, task: Task, rollouts: int = 5, deterministic: bool = True,
                        seed: int = 0) -> np.ndarray:
     """Muscle activations (39 x total steps) of ``rollouts`` full episodes, concatenated in time."""
+    get_robot(policy.train_config.env.robot).require_myohand("the muscle synergy analysis")
     batch = TrackingBatch([task] * rollouts, policy.train_config.env, seed=seed)
     rng = np.random.default_rng([seed, 3])
     traces: list[list[np.ndarray]] = [[] for _ in range(rollouts)]

@@ -23,6 +23,7 @@ from myodex.env.config import EnvConfig
 from myodex.env.muscle_hold import closing_actuators
 from myodex.env.rollout import rollout
 from myodex.env.tracking import ACTION_SIZE, NUM_ARM, TrackingBatch
+from myodex.robots import get_robot
 from myodex.tasks import CONTROL_DT, Task
 
 
@@ -118,6 +119,7 @@ def plan_task(task: Task, env: EnvConfig | None = None, config: PlanConfig = Pla
               log=None) -> Plan:
     """Open-loop CEM from the pre-grasp; returns the best sequence found and its metrics."""
     env = dataclasses.replace(env or EnvConfig(), reference_init=0.0, init_qpos_noise=0.0, object_position_noise=0.0)
+    get_robot(env.robot).require_myohand("the CEM planner (muscle closure, demonstrated shoulder)")
     batch = TrackingBatch([task] * config.population, env, seed=config.seed)
     rng = np.random.default_rng(config.seed)
     horizon = task.horizon

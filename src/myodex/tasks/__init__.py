@@ -2,10 +2,13 @@
 
 from myodex.tasks.reference import ReferenceMotion
 from myodex.tasks.registry import (
+    ADROIT14,
     CONTROL_DT,
     MYODEX14,
     OOD43,
     PAPER57,
+    TCDM26,
+    TCDM40,
     Task,
     UnknownTaskError,
     all_tasks,
@@ -15,6 +18,6 @@ from myodex.tasks.registry import (
 )
 
 __all__ = [
-    "CONTROL_DT", "MYODEX14", "OOD43", "PAPER57", "ReferenceMotion", "Task", "UnknownTaskError",
+    "ADROIT14", "CONTROL_DT", "MYODEX14", "TCDM26", "TCDM40", "OOD43", "PAPER57", "ReferenceMotion", "Task", "UnknownTaskError",
     "all_tasks", "get_task", "resolve_tasks", "task_sets",
 ]

@@ -36,6 +36,21 @@ PAPER57 = (
 MYODEX14 = PAPER57[:14]
 OOD43 = PAPER57[14:]
 
+# TCDM's Adroit object-mimic tasks (tcdm/envs/assets/task_trajs.yaml, "obj_mimic", without the D'Hand,
+# D'Manus and relocate entries; door-open and hammer-strike are not MyoDM tasks). All 40 ship as MyoDM
+# references. AdroitDex pre-trains on the paper's 14 and is evaluated on the rest of TCDM's.
+TCDM40 = (
+    "headphones-pass1", "elephant-pass1", "eyeglasses-pass1", "flute-pass1", "banana-pass1", "hand-inspect1",
+    "binoculars-pass1", "stanfordbunny-inspect1", "toruslarge-inspect1", "alarmclock-see1", "fryingpan-cook2",
+    "airplane-fly1", "cup-drink1", "scissors-use1", "cup-pour1", "mug-drink3", "waterbottle-shake1",
+    "flashlight-on2", "wineglass-toast1", "piggybank-use1", "wineglass-drink2", "lightbulb-pass1",
+    "wineglass-drink1", "mouse-use1", "knife-chop1", "airplane-pass1", "duck-inspect1", "hammer-use1",
+    "stamp-stamp1", "train-play1", "toothpaste-lift", "watch-lift", "toothbrush-lift", "stapler-lift",
+    "mouse-lift", "waterbottle-lift", "spheremedium-lift", "alarmclock-lift", "flashlight-lift", "duck-lift",
+)
+ADROIT14 = MYODEX14  # the paper: "the same 14 tasks that we used for training MyoDex"
+TCDM26 = tuple(name for name in TCDM40 if name not in ADROIT14)  # unseen by AdroitDex (the paper evaluates 34)
+
 
 class UnknownTaskError(ValueError):
     """A task or task-set name that does not exist; the message lists the closest names."""
@@ -138,6 +153,9 @@ def task_sets() -> dict[str, tuple[str, ...]]:
         "paper57": PAPER57,
         "myodex14": MYODEX14,
         "ood43": OOD43,
+        "adroit14": ADROIT14,
+        "tcdm40": TCDM40,
+        "tcdm26": TCDM26,
         "all": tuple(all_tasks()),
         "myodex6": myodex6,
         "myodex18": myodex18,

@@ -1,0 +1,243 @@
+"""The Adroit hand behind the robot seam: scene, action map, pre-grasps, playback, batching, layout, errors."""
+
+import json
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+import myodex
+from myodex import assets, physics
+from myodex.cli import main
+from myodex.env import EnvConfig, TrackingBatch
+from myodex.env.retarget import max_penetration, retarget
+from myodex.env.muscle_hold import repaired_pregrasp
+from myodex.robots import ROBOTS, adroit_pregrasps
+from myodex.tasks import ADROIT14, MYODEX14, TCDM26, TCDM40, all_tasks, get_task, task_sets
+
+ADROIT = EnvConfig(robot="adroit")
+TASKS = ["duck-lift", "airplane-fly1", "mug-drink3", "banana-pass1"]
+
+
+def _batch(names, config=ADROIT, seed=0):
+    return TrackingBatch([get_task(n) for n in names], config, seed=seed)
+
+
+def test_adroit_scene_composes_for_every_object():
+    used = sorted({task.object for task in all_tasks().values()})
+    assert len(used) == 50
+    for name in used:
+        model = physics.load_model(name, robot="adroit")
+        assert (model.nq, model.nv, model.nu, model.na) == (36, 36, 30, 0)
+        body = model.body(name).id
+        assert model.body_jntadr[body] == 30 and model.body_jntnum[body] == 6  # the object's joints follow the robot's
+        np.testing.assert_allclose(model.body_pos[body], [0.0, 0.0, 0.035])  # mounted as in the MyoHand scene
+        assert model.opt.timestep == 0.002
+    for name in ("duck", "mug", "airplane"):  # the same object: mass, inertia, collision geoms
+        adroit, hand = physics.load_model(name, robot="adroit"), physics.load_model(name)
+        a, h = adroit.body(name).id, hand.body(name).id
+        np.testing.assert_allclose(adroit.body_mass[a], hand.body_mass[h])
+        np.testing.assert_allclose(adroit.body_ipos[a], hand.body_ipos[h])
+        np.testing.assert_allclose(adroit.body_inertia[a], hand.body_inertia[h])
+        assert physics.collision_geoms(adroit, name) == physics.collision_geoms(hand, name)
+
+
+def test_adroit_servos_gravity_compensation_and_what_was_removed():
+    model = physics.load_model("duck", robot="adroit")
+    names = [model.actuator(i).name for i in range(model.nu)]
+    assert names[:6] == ["A_ARTx", "A_ARTy", "A_ARTz", "A_ARRx", "A_ARRy", "A_ARRz"] and names[-1] == "A_THJ0"
+    assert (model.actuator_biastype == mujoco.mjtBias.mjBIAS_AFFINE).all()
+    np.testing.assert_allclose(model.actuator_biasprm[:, 1], -model.actuator_gainprm[:, 0])  # true position servos
+    np.testing.assert_allclose(model.actuator_gainprm[:6, 0], [175, 175, 175, 150, 150, 150])  # TCDM's
+    np.testing.assert_allclose(model.jnt_range[3:6], [[-1.75, 1.75], [-1.75, 1.75], [-2.5, 2.5]])
+    joints = model.actuator_trnid[:, 0]
+    assert list(joints) == list(range(30))  # actuator i drives joint i
+    robot = model.body_rootid[model.jnt_bodyid[0]]
+    robot_bodies = [b for b in range(model.nbody) if model.body_rootid[b] == robot]
+    assert (model.body_gravcomp[robot_bodies] == 1).all() and model.body_gravcomp[model.body("duck").id] == 0
+    shipped = physics.load_model("duck", physics.PhysicsConfig(arm_dynamics="myosuite"), "adroit")
+    assert not shipped.body_gravcomp.any()
+    for removed in ("Object", "vive_tracker"):
+        with pytest.raises(KeyError):
+            model.body(removed)
+    assert model.nsensor == 0 and model.nmocap == 0
+
+
+def test_actions_map_onto_ctrlrange():
+    batch = _batch(TASKS[:2])
+    low, high = batch._ctrl_range.T
+    n = batch.num_envs
+    np.testing.assert_allclose(batch.controls(np.ones((n, 30))), np.broadcast_to(high, (n, 30)))
+    np.testing.assert_allclose(batch.controls(-np.ones((n, 30))), np.broadcast_to(low, (n, 30)))
+    np.testing.assert_allclose(batch.controls(5 * np.ones((n, 30))), batch.controls(np.ones((n, 30))))  # clipped
+    pregrasp = np.clip(batch._init_qpos[:, :30], low, high)
+    np.testing.assert_allclose(batch.controls(np.zeros((n, 30))), pregrasp)  # 0: the pre-grasp targets
+    half = batch.controls(np.full((n, 30), 0.5))
+    np.testing.assert_allclose(half, (pregrasp + high) / 2)  # linear between the pre-grasp and each end
+    tcdm = _batch(TASKS[:2], EnvConfig(robot="adroit", position_action="tcdm"))
+    np.testing.assert_allclose(tcdm.controls(np.zeros((n, 30))), np.broadcast_to((low + high) / 2, (n, 30)))
+    np.testing.assert_allclose(tcdm.controls(np.full((n, 30), 0.5)), np.broadcast_to(low + 0.75 * (high - low), (n, 30)))
+    rng = np.random.default_rng(0)
+    a = rng.uniform(-1, 1, (n, 30))
+    b = np.clip(a + 0.1, -1, 1)
+    assert (batch.controls(b) >= batch.controls(a) - 1e-12).all()  # monotone in every dimension
+
+
+def test_zero_action_holds_the_pregrasp():
+    batch = _batch(TASKS)
+    start = batch.backend.qpos.copy()
+    for _ in range(10):  # 0.2 s
+        result = batch.step(np.zeros((batch.num_envs, 30)))
+        assert not result.physics_failure.any()
+    qpos = batch.backend.qpos
+    arm = np.abs(qpos[:, :3] - start[:, :3]).max()
+    hand = np.abs(qpos[:, 6:30] - start[:, 6:30]).max(axis=1)
+    moved = np.linalg.norm(qpos[:, 30:33] - start[:, 30:33], axis=1)
+    assert arm < 0.003, arm  # m: the compensated arm holds
+    assert (hand < 0.15).all(), hand  # rad: weak finger servos (kp 1) settle against remaining contacts
+    assert (moved < 0.01).all(), moved  # m: the object is not kicked
+
+
+def test_kinematic_playback_is_perfect():
+    batch = _batch(TASKS)
+    done = np.zeros(batch.num_envs, dtype=bool)
+    metrics = {}
+    while not done.all():
+        result = batch.step_kinematic()
+        for i in np.flatnonzero((result.terminated | result.truncated) & ~done):
+            metrics[i] = batch.episode_metrics(i)
+        done |= result.terminated | result.truncated
+    for i, task in enumerate(TASKS):
+        assert metrics[i]["task"] == task and metrics[i]["success"] == 1.0
+        assert metrics[i]["object_error"] < 1e-9 and metrics[i]["orientation_error"] < 1e-6
+        assert metrics[i]["episode_length"] == get_task(task).horizon
+
+
+def test_batched_equals_single_step_for_step():
+    vec = myodex.make_vec_env(TASKS[:2], 4, seed=3, robot="adroit")
+    assert vec.action_space.shape == (30,)
+    actions = 0.2 * np.random.default_rng(1).uniform(-1, 1, (8, 4, 30))
+    vec_obs, vec_rew = [vec.reset()], []
+    for a in actions:
+        obs, rew, _, _ = vec.step(a)
+        vec_obs.append(obs)
+        vec_rew.append(rew)
+    for i, task in enumerate(vec.env_tasks):
+        env = gym.make(f"myodex/adroit-{task.name}-v0").unwrapped
+        obs, _ = env.reset(seed=3 + i)
+        np.testing.assert_array_equal(obs, vec_obs[0][i])
+        for step, a in enumerate(actions):
+            obs, rew, *_ = env.step(a[i])
+            np.testing.assert_array_equal(obs, vec_obs[step + 1][i])
+            assert rew == pytest.approx(vec_rew[step][i], abs=1e-6)
+
+
+def test_observation_layout_names_every_slice():
+    env = myodex.make_env("duck-lift", robot="adroit")
+    obs, _ = env.reset(seed=0)
+    batch = env.batch
+    slices = batch.layout.slices
+    assert obs.shape == (batch.layout.size,) == env.observation_space.shape == (112,)
+    sizes = {name: s.stop - s.start for name, s in slices.items()}
+    assert sizes["hand_qpos"] == sizes["hand_qvel"] == 30 and "muscle_activation" not in sizes
+    assert [s.start for s in slices.values()] == [0, *[s.stop for s in list(slices.values())[:-1]]]  # contiguous
+    assert slices["time_encoding"].stop == obs.size
+    stored = np.array(adroit_pregrasps()["duck-lift"]["qpos"])
+    np.testing.assert_allclose(obs[slices["hand_qpos"]], stored[:30], atol=1e-6)
+    np.testing.assert_allclose(obs[slices["object_pos"]], stored[30:33], atol=1e-6)
+    wrist = batch.backend.models[0].body("palm").id
+    data = mujoco.MjData(batch.backend.models[0])
+    data.qpos[:] = stored
+    mujoco.mj_forward(batch.backend.models[0], data)
+    np.testing.assert_allclose(obs[slices["hand_to_object"]], data.xipos[batch.backend.models[0].body("duck").id]
+                               - data.xipos[wrist], atol=1e-5)
+
+
+def test_effort_term_is_tcdms_none():
+    batch = _batch(["duck-lift"])
+    result = batch.step(np.ones((1, 30)))
+    assert result.terms["effort"][0] == 0.0 and batch._muscle_activation().shape == (1, 0)
+
+
+def test_bad_inputs_raise_clear_errors():
+    env = myodex.make_env("duck-lift", robot="adroit")
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(30))
+    env.reset()
+    with pytest.raises(ValueError, match=r"shape \(30,\)"):
+        env.step(np.zeros(45))  # a MyoHand action
+    action = np.zeros(30)
+    action[7] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        env.step(action)
+    vec = myodex.make_vec_env("duck-lift", 2, robot="adroit")
+    vec.reset()
+    with pytest.raises(ValueError, match="non-finite"):
+        vec.step(np.full((2, 30), np.inf))
+    with pytest.raises(ValueError, match=r"robot must be one of \['adroit', 'myohand'\]"):
+        EnvConfig(robot="shadow")
+    for option, value in (("muscle_action", "hold"), ("observe_activations", True), ("reference_init", 0.5),
+                          ("hand_pose_scale", 1.0), ("reset", "approach"), ("arm_action_scale", 0.5)):
+        with pytest.raises(ValueError, match="needs the MyoHand"):
+            myodex.make_env("duck-lift", robot="adroit", **{option: value})
+    with pytest.raises(ValueError, match="no Adroit pre-grasp ships"):
+        myodex.make_env("duck-lift", robot="adroit", pregrasp="shipped")
+    with pytest.raises(ValueError, match="position_action"):
+        EnvConfig(robot="adroit", position_action="absolute")
+
+
+def test_task_sets_and_gym_ids():
+    assert ADROIT14 == MYODEX14 and task_sets()["adroit14"] == MYODEX14
+    assert len(TCDM40) == len(set(TCDM40)) == 40 and set(TCDM40) <= set(all_tasks())
+    assert set(ADROIT14) <= set(TCDM40)  # every pre-training task is a TCDM task
+    assert len(TCDM26) == 26 and set(TCDM26).isdisjoint(ADROIT14) and task_sets()["tcdm26"] == TCDM26
+    assert set(TCDM40) <= set(adroit_pregrasps())  # every TCDM task has an Adroit pre-grasp
+    assert "myodex/adroit-duck-lift-v0" in gym.registry and "myodex/duck-lift-v0" in gym.registry
+    assert gym.make("myodex/adroit-duck-lift-v0").unwrapped.batch.config.robot == "adroit"
+    assert myodex.make_env("duck-lift").action_space.shape == (45,)  # the default stays the MyoHand
+
+
+def test_stored_pregrasps_are_valid_and_small_residual():
+    stored = adroit_pregrasps()
+    assert len(stored) == len(all_tasks())
+    for name, entry in stored.items():
+        model = physics.load_model(get_task(name).object, robot="adroit")
+        qpos = np.array(entry["qpos"])
+        assert qpos.shape == (36,)
+        assert (qpos[:30] >= model.jnt_range[:30, 0] - 1e-6).all() and (qpos[:30] <= model.jnt_range[:30, 1] + 1e-6).all()
+        assert entry["penetration_mm"] <= 3.0 and entry["tendon_violation_mm"] <= 0.01
+    tips = np.array([list(e["residual_mm"].values())[:5] for e in stored.values()])
+    assert np.median(tips) < 10.0  # mm, fingertips at the MyoHand's
+
+
+def test_retargeting_reproduces_the_stored_pregrasp():
+    name = "airplane-fly1"
+    task = get_task(name)
+    myohand, model = physics.load_model(task.object), physics.load_model(task.object, robot="adroit")
+    result = retarget(myohand, repaired_pregrasp(name, physics.PhysicsConfig()), model, 30, model.body(task.object).id)
+    np.testing.assert_allclose(result.qpos, adroit_pregrasps()[name]["qpos"], atol=1e-5)
+    assert max_penetration(model, result.qpos) <= 0.003
+
+
+def _run(capsys, *argv):
+    code = main(list(argv))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_cli_robot_option(capsys):
+    code, out, _ = _run(capsys, "tasks", "--robot", "adroit", "--set", "adroit14", "--json")
+    rows = json.loads(out)
+    assert code == 0 and [r["name"] for r in rows] == list(ADROIT14) and "retarget_residual_mm" in rows[0]
+    code, out, _ = _run(capsys, "play", "duck-lift", "--robot", "adroit", "--kinematic", "--json")
+    assert code == 0 and json.loads(out)["success"] == 1.0
+    code, out, _ = _run(capsys, "play", "duck-lift", "--env", "robot=adroit", "--json")  # the same as --robot
+    assert code == 0 and json.loads(out)["episode_length"] >= 1
+    code, out, _ = _run(capsys, "bench", "env", "--robot", "adroit", "--tasks", "duck-lift", "--num-envs", "2",
+                        "--seconds", "0.5", "--json")
+    result = json.loads(out)
+    assert code == 0 and result["env_steps_per_s"] > 0 and result["tasks"] == ["duck-lift"]
+    code, _, err = _run(capsys, "play", "duck-lift", "--env", "robot=shadow")
+    assert code == 2 and "robot must be one of" in err
+    assert ROBOTS["adroit"].action_size == 30
