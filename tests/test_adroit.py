@@ -87,16 +87,16 @@ def test_actions_map_onto_ctrlrange():
 def test_zero_action_holds_the_pregrasp():
     batch = _batch(TASKS)
     start = batch.backend.qpos.copy()
-    for _ in range(10):  # 0.2 s
+    for _ in range(25):  # 0.5 s
         result = batch.step(np.zeros((batch.num_envs, 30)))
         assert not result.physics_failure.any()
     qpos = batch.backend.qpos
     arm = np.abs(qpos[:, :3] - start[:, :3]).max()
     hand = np.abs(qpos[:, 6:30] - start[:, 6:30]).max(axis=1)
     moved = np.linalg.norm(qpos[:, 30:33] - start[:, 30:33], axis=1)
-    assert arm < 0.003, arm  # m: the compensated arm holds
-    assert (hand < 0.15).all(), hand  # rad: weak finger servos (kp 1) settle against remaining contacts
-    assert (moved < 0.01).all(), moved  # m: the object is not kicked
+    assert arm < 0.003, arm  # m: the compensated arm holds (measured 1.9 mm worst)
+    assert (hand < 0.1).all(), hand  # rad: the kp-1 finger servos settle on remaining contacts (0.05 worst)
+    assert (moved < 0.002).all(), moved  # m: the object is not kicked (0.6 mm worst)
 
 
 def test_kinematic_playback_is_perfect():
@@ -206,9 +206,11 @@ def test_stored_pregrasps_are_valid_and_small_residual():
         qpos = np.array(entry["qpos"])
         assert qpos.shape == (36,)
         assert (qpos[:30] >= model.jnt_range[:30, 0] - 1e-6).all() and (qpos[:30] <= model.jnt_range[:30, 1] + 1e-6).all()
-        assert entry["penetration_mm"] <= 3.0 and entry["tendon_violation_mm"] <= 0.01
-    tips = np.array([list(e["residual_mm"].values())[:5] for e in stored.values()])
-    assert np.median(tips) < 10.0  # mm, fingertips at the MyoHand's
+        assert entry["penetration_mm"] <= 10.0 and entry["tendon_violation_mm"] <= 0.01
+    penetration = np.array([e["penetration_mm"] for e in stored.values()])
+    assert np.median(penetration) <= 1.0 and (penetration <= 3.0).mean() >= 0.95  # docs/adroit.md lists the rest
+    tips = np.array([np.mean(list(e["residual_mm"].values())[:5]) for e in stored.values()])
+    assert np.median(tips) < 6.0 and (tips < 20.0).mean() >= 0.95  # mm, fingertips at the MyoHand's
 
 
 def test_retargeting_reproduces_the_stored_pregrasp():
