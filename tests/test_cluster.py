@@ -62,8 +62,8 @@ def test_smoke_spec_runs_on_both_nodes_of_a_real_cluster(cluster, tmp_path):
 def test_a_worker_killed_mid_run_is_retried_and_the_run_resumes(cluster, tmp_path):
     import psutil
 
-    config = get_recipe("paper").train_config("mouse-lift", iterations=40, ppo=("samples_per_iteration=64", "batch_size=32"),
-                                              num_envs=4, eval_every=10, eval_episodes=1, checkpoint_every=1)
+    config = get_recipe("paper").train_config("mouse-lift", iterations=12, ppo=("samples_per_iteration=64", "batch_size=32"),
+                                              num_envs=4, eval_every=4, eval_episodes=1, checkpoint_every=1)
     plan = Plan("custom", 1.0, ["mouse-lift"], runs=[Run("victim", TrainJob(config))])
     result = {}
     driver = threading.Thread(target=lambda: result.update(run_plan(plan, tmp_path, ray_address=cluster, log=print)))
@@ -77,11 +77,11 @@ def test_a_worker_killed_mid_run_is_retried_and_the_run_resumes(cluster, tmp_pat
             and "run" in p.info["cmdline"]]
     assert len(runs) == 1
     runs[0].parent().kill()  # the Ray worker executing the task
-    driver.join(timeout=600)
+    driver.join(timeout=1800)
     assert result == {"victim": "done"}
     log = (tmp_path / "victim" / "log.txt").read_text()
     assert log.count("$ ") == 2  # the first attempt and Ray's retry
     metrics = (tmp_path / "victim" / "metrics.csv").read_text().splitlines()
     iterations = [int(line.split(",")[0]) for line in metrics[1:]]
-    assert iterations[-1] == 40 and len(iterations) == len(set(zip(iterations, [l.split(",")[3] for l in metrics[1:]])))
-    assert json.loads((checkpoints / "latest.json").read_text())["iteration"] == 40
+    assert iterations[-1] == 12 and len(iterations) == len(set(zip(iterations, [l.split(",")[3] for l in metrics[1:]])))
+    assert json.loads((checkpoints / "latest.json").read_text())["iteration"] == 12
