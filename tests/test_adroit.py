@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import myodex
-from myodex import assets, physics
+from envcheck import assert_batched_equals_single
+from myodex import physics
 from myodex.cli import main
 from myodex.env import EnvConfig, TrackingBatch
 from myodex.env.retarget import max_penetration, retarget
@@ -118,19 +119,7 @@ def test_batched_equals_single_step_for_step():
     vec = myodex.make_vec_env(TASKS[:2], 4, seed=3, robot="adroit")
     assert vec.action_space.shape == (30,)
     actions = 0.2 * np.random.default_rng(1).uniform(-1, 1, (8, 4, 30))
-    vec_obs, vec_rew = [vec.reset()], []
-    for a in actions:
-        obs, rew, _, _ = vec.step(a)
-        vec_obs.append(obs)
-        vec_rew.append(rew)
-    for i, task in enumerate(vec.env_tasks):
-        env = gym.make(f"myodex/adroit-{task.name}-v0").unwrapped
-        obs, _ = env.reset(seed=3 + i)
-        np.testing.assert_array_equal(obs, vec_obs[0][i])
-        for step, a in enumerate(actions):
-            obs, rew, *_ = env.step(a[i])
-            np.testing.assert_array_equal(obs, vec_obs[step + 1][i])
-            assert rew == pytest.approx(vec_rew[step][i], abs=1e-6)
+    assert_batched_equals_single(vec, actions, "myodex/adroit-{task}-v0", seed=3)
 
 
 def test_observation_layout_names_every_slice():

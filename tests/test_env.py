@@ -1,8 +1,8 @@
-import gymnasium as gym
 import numpy as np
 import pytest
 
 import myodex
+from envcheck import assert_batched_equals_single
 from myodex.env import ACTION_SIZE, EnvConfig, RewardConfig, TrackingBatch
 from myodex.env.observation import time_encoding
 from myodex.env.reward import reward_terms
@@ -93,22 +93,8 @@ def test_batched_env_equals_single_envs_step_for_step():
     tasks = ["mouse-lift", "airplane-fly1"]
     vec = myodex.make_vec_env(tasks, 4, seed=3)
     assert [t.name for t in vec.env_tasks] == ["mouse-lift", "mouse-lift", "airplane-fly1", "airplane-fly1"]
-    actions = 0.2 * _random_actions(1, 10, 4)
-    vec_obs = [vec.reset()]
-    vec_rew = []
-    for a in actions:
-        obs, rew, done, _ = vec.step(a)
-        assert not done.any()
-        vec_obs.append(obs)
-        vec_rew.append(rew)
-    for i, task in enumerate(vec.env_tasks):
-        env = gym.make(f"myodex/{task.name}-v0").unwrapped
-        obs, _ = env.reset(seed=3 + i)
-        np.testing.assert_array_equal(obs, vec_obs[0][i])
-        for step, a in enumerate(actions):
-            obs, rew, *_ = env.step(a[i])
-            np.testing.assert_array_equal(obs, vec_obs[step + 1][i])
-            assert rew == pytest.approx(vec_rew[step][i], abs=1e-6)
+    dones = assert_batched_equals_single(vec, 0.2 * _random_actions(1, 10, 4), "myodex/{task}-v0", seed=3)
+    assert not dones.any()
 
 
 def test_reward_terms_on_constructed_cases():

@@ -9,6 +9,8 @@ CLI ``--robot adroit`` or ``--env robot=adroit``). docs/adroit.md has the Adroit
 
 from __future__ import annotations
 
+import abc
+
 import functools
 import json
 from dataclasses import dataclass
@@ -23,8 +25,9 @@ ARM_ROOT_JOINT = "ARTx"  # both robots: the first arm translation; its body carr
 
 
 @dataclass(frozen=True)
-class Robot:
-    """A hand on a 6-DoF arm, both ahead of the object in qpos and in the actuators."""
+class Robot(abc.ABC):
+    """A hand on a 6-DoF arm, both ahead of the object in qpos and in the actuators. Each robot
+    says how its scene is composed and where its pre-grasps come from."""
 
     name: str
     summary: str
@@ -39,18 +42,18 @@ class Robot:
     def action_size(self) -> int:
         return self.num_actuators
 
+    @abc.abstractmethod
     def compose(self, object_name: str) -> mujoco.MjSpec:
         """The robot + table + ``object_name`` scene, before any ``PhysicsConfig`` variant."""
-        raise NotImplementedError
 
     def compensate_gravity(self, spec: mujoco.MjSpec) -> None:
         """``arm_dynamics="compensated"``: MuJoCo body gravity compensation on the robot (and fixes)."""
         for body in robot_bodies(spec):
             body.gravcomp = 1.0
 
+    @abc.abstractmethod
     def pregrasp(self, task_name: str, config) -> np.ndarray:
         """The task's start qpos (robot and object) under ``config`` (an ``EnvConfig``)."""
-        raise NotImplementedError
 
     def require_myohand(self, what: str) -> None:
         """Muscle-only features (synergies, muscle warm start, demonstrated MyoHand joints) say so."""
