@@ -404,10 +404,9 @@ def test_exploration_schedule_caps_the_policy_std(tmp_path):
 
     ppo = PPOConfig(samples_per_iteration=64, batch_size=32, n_epochs=2, ent_coef=1.0,  # entropy pushes std up
                     final_log_std=-3.0, log_std_decay_samples=128)
-    assert log_std_ceiling(ppo, 0) == -1.6 and log_std_ceiling(ppo, 64) == pytest.approx(-2.3)
-    assert log_std_ceiling(ppo, 10_000) == -3.0 and log_std_ceiling(PPOConfig(), 10_000) is None
-    late = dataclasses.replace(ppo, log_std_decay_start=1000)
-    assert log_std_ceiling(late, 1000) == -1.6 and log_std_ceiling(late, 1064) == pytest.approx(-2.3)
+    assert log_std_ceiling(ppo, 0, 0) == -1.6 and log_std_ceiling(ppo, 64, 0) == pytest.approx(-2.3)
+    assert log_std_ceiling(ppo, 10_000, 0) == -3.0 and log_std_ceiling(PPOConfig(), 10_000, 0) is None
+    assert log_std_ceiling(ppo, 1064, 1000) == pytest.approx(-2.3) and log_std_ceiling(ppo, 10_000, None) == -1.6
     with pytest.raises(ValueError, match="must not exceed log_std_init"):
         PPOConfig(final_log_std=0.0)
     train(_tiny(iterations=4, eval_every=0, checkpoint_every=4, ppo=ppo), tmp_path, progress=False)
@@ -419,6 +418,33 @@ def test_exploration_schedule_caps_the_policy_std(tmp_path):
     train(_tiny(iterations=4, eval_every=0, checkpoint_every=4, ppo=dataclasses.replace(ppo, final_log_std=None)),
           free, progress=False)
     assert TrainedPolicy.load(free / "checkpoints" / "iter_4.zip").model.policy.log_std.detach().numpy().min() > -1.6
+
+
+def test_exploration_decay_waits_for_stochastic_success(tmp_path):
+    from myodex.rl.config import log_std_decay_start
+    from myodex.rl.policy import TrainedPolicy
+
+    ppo = PPOConfig(samples_per_iteration=64, batch_size=32, n_epochs=2, ent_coef=1.0,
+                    final_log_std=-3.0, log_std_decay_samples=64, log_std_decay_success=0.5)
+    evaluations = [(0, 0.2), (64, 0.6), (128, 0.9)]
+    assert log_std_decay_start(ppo, evaluations) == 64
+    assert log_std_decay_start(dataclasses.replace(ppo, log_std_decay_start=100), evaluations) == 128
+    assert log_std_decay_start(ppo, evaluations[:1]) is None
+    assert log_std_decay_start(dataclasses.replace(ppo, log_std_decay_success=None, log_std_decay_start=7)) == 7
+    with pytest.raises(ValueError, match="needs final_log_std"):
+        PPOConfig(log_std_decay_success=0.5)
+    with pytest.raises(ValueError, match="--eval-every > 0"):
+        _tiny(eval_every=0, ppo=ppo)
+    # success 0 is reached at the first evaluation: the std is at its floor after 64 + 64 samples ...
+    fired = dataclasses.replace(ppo, log_std_decay_success=0.0)
+    train(_tiny(iterations=4, eval_every=1, checkpoint_every=4, ppo=fired), tmp_path / "fired", progress=False)
+    log_std = TrainedPolicy.load(tmp_path / "fired" / "checkpoints" / "iter_4.zip").model.policy.log_std
+    assert log_std.detach().numpy().max() < -2.99
+    # ... and an unreachable success keeps the cap at log_std_init (entropy pushes the std against it)
+    never = dataclasses.replace(ppo, log_std_decay_success=1.5)
+    train(_tiny(iterations=4, eval_every=1, checkpoint_every=4, ppo=never), tmp_path / "never", progress=False)
+    log_std = TrainedPolicy.load(tmp_path / "never" / "checkpoints" / "iter_4.zip").model.policy.log_std
+    assert -1.7 < log_std.detach().numpy().min() and log_std.detach().numpy().max() < -1.59
 
 
 def test_inference_normalisation_equals_what_training_fed_the_policy():

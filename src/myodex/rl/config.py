@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Iterable
 
 from myodex import __version__
 from myodex.env.config import EnvConfig, RewardConfig
@@ -34,10 +34,13 @@ class PPOConfig:
     log_std_init: float = -1.6  # TCDM ppo.yaml (std 0.2)
     # Exploration schedule: the policy's log std is capped at log_std_init until log_std_decay_start
     # samples, then by a line down to final_log_std over log_std_decay_samples more (then constant).
-    # None: the std is learned freely (paper).
+    # None: the std is learned freely (paper). With log_std_decay_success, the decay waits (from
+    # log_std_decay_start on) for the first evaluation whose stochastic mean S reaches that value: the
+    # noise shrinks only once the noisy policy has found the behaviour (docs/learning.md).
     final_log_std: float | None = None
     log_std_decay_start: int = 0
     log_std_decay_samples: int = 1_000_000
+    log_std_decay_success: float | None = None
     max_grad_norm: float = 0.5  # SB3 default, kept by TCDM
     normalize_observations: bool = True  # myosuite agents/sb3_job_script.py: VecNormalize(norm_obs=True)
     clip_observations: float = 10.0  # same source (clip_obs=10)
@@ -48,6 +51,8 @@ class PPOConfig:
                              "the schedule only shrinks exploration")
         if self.log_std_decay_samples < 1 or self.log_std_decay_start < 0:
             raise ValueError("log_std_decay_samples must be >= 1 and log_std_decay_start >= 0")
+        if self.log_std_decay_success is not None and self.final_log_std is None:
+            raise ValueError("log_std_decay_success needs final_log_std (the std the decay ends at)")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}")
         if self.samples_per_iteration % self.batch_size:
@@ -59,11 +64,24 @@ class PPOConfig:
 ACTIVATIONS = ("tanh", "relu", "elu")
 
 
-def log_std_ceiling(ppo: PPOConfig, samples: int) -> float | None:
-    """The exploration schedule's cap on the policy's log std after ``samples`` (None: no cap)."""
+def log_std_decay_start(ppo: PPOConfig, evaluations: Iterable[tuple[int, float]] = ()) -> int | None:
+    """The sample count at which the exploration decay starts: ``ppo.log_std_decay_start``, or with a
+    success trigger the first of ``evaluations`` ((samples, stochastic mean S) in order) at or after it
+    that reaches ``ppo.log_std_decay_success`` (None: not reached yet)."""
+    if ppo.log_std_decay_success is None:
+        return ppo.log_std_decay_start
+    return next((samples for samples, success in evaluations
+                 if samples >= ppo.log_std_decay_start and success >= ppo.log_std_decay_success), None)
+
+
+def log_std_ceiling(ppo: PPOConfig, samples: int, decay_start: int | None) -> float | None:
+    """The exploration schedule's cap on the policy's log std after ``samples``, for a decay that
+    started at ``decay_start`` (None: not started; see ``log_std_decay_start``). None: no cap."""
     if ppo.final_log_std is None:
         return None
-    progress = min(1.0, max(0.0, samples - ppo.log_std_decay_start) / ppo.log_std_decay_samples)
+    if decay_start is None:
+        return ppo.log_std_init
+    progress = min(1.0, max(0.0, samples - decay_start) / ppo.log_std_decay_samples)
     return ppo.log_std_init + progress * (ppo.final_log_std - ppo.log_std_init)
 
 
@@ -98,6 +116,8 @@ class TrainConfig:
             )
         if min(self.eval_every, self.checkpoint_every, self.eval_episodes - 1, self.keep_checkpoints - 1) < 0:
             raise ValueError("eval_every and checkpoint_every must be >= 0, eval_episodes and keep_checkpoints >= 1")
+        if self.ppo.log_std_decay_success is not None and self.eval_every == 0:
+            raise ValueError("ppo.log_std_decay_success is checked at the periodic evaluations: set --eval-every > 0")
 
     @property
     def n_steps(self) -> int:

@@ -52,6 +52,10 @@ _HARDER_UPDATES = ("learning_rate=3e-5", "n_epochs=10", "batch_size=128", "clip_
 _ANNEALED = _HARDER_UPDATES + ("final_log_std=-3.0", "log_std_decay_samples=1000000")
 # The same decay, starting once exploration at full noise has had 0.5M samples to find the lift.
 _ANNEALED_LATE = _ANNEALED + ("log_std_decay_start=500000",)
+# The decay starts when the noisy policy succeeds (stochastic S >= 0.8 at an evaluation), not at a guessed
+# sample count, and takes 0.5M samples (the duck continuation annealed over 0.2M from a more mature policy).
+_ANNEALED_ON_SUCCESS = _HARDER_UPDATES + ("final_log_std=-3.0", "log_std_decay_samples=500000",
+                                          "log_std_decay_success=0.8")
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("paper", "the paper's PPO and reward (TCDM where it is silent) on myodex's physics defaults"),
@@ -68,6 +72,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
            env=_SHAPED, ppo=_ANNEALED),
     Recipe("annealed-late", "'annealed' with the decay starting at 0.5M samples (0.2 until then, 0.05 from 1.5M)",
            env=_SHAPED, ppo=_ANNEALED_LATE),
+    Recipe("annealed-on-success", "'shaped-harder' until an evaluation's stochastic S reaches 0.8, then the "
+                                  "exploration std annealed from 0.2 to 0.05 over 0.5M samples",
+           env=_SHAPED, ppo=_ANNEALED_ON_SUCCESS),
 )}
 DEFAULT_RECIPE = "paper"
 

@@ -28,7 +28,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from myodex.env.vec_env import MyoDexVecEnv, assign_tasks
 from myodex.rl.checkpoint import ObservationStats, read_checkpoint, save_checkpoint
-from myodex.rl.config import PPOConfig, TrainConfig, log_std_ceiling
+from myodex.rl.config import PPOConfig, TrainConfig, log_std_ceiling, log_std_decay_start
 from myodex.rl.evaluation import EVAL_SEED_OFFSET, MODES, evaluate
 from myodex.rl.policy import TrainedPolicy
 from myodex.rl.run_dir import RunDirectory
@@ -90,10 +90,11 @@ class _TrainingMonitor(BaseCallback):
         self.bar, self.ppo, self.samples_per_iteration = bar, ppo, ppo.samples_per_iteration
         self.episodes: dict[str, list[dict[str, Any]]] = defaultdict(list)
         self.eval_success: float | None = None
+        self.decay_start: int | None = None  # set by train() from the run's evaluations
 
     def _on_rollout_start(self) -> None:
         """Apply the exploration schedule before the rollout, so its log-probabilities are the capped policy's."""
-        ceiling = log_std_ceiling(self.ppo, self.model.num_timesteps)
+        ceiling = log_std_ceiling(self.ppo, self.model.num_timesteps, self.decay_start)
         if ceiling is not None:
             with torch.no_grad():
                 self.model.policy.log_std.clamp_(max=ceiling)
@@ -181,6 +182,24 @@ def _resume_or_build(config: TrainConfig, run: RunDirectory) -> _Session:
     return session
 
 
+def _stochastic_success(rows: list[dict[str, Any]]) -> list[tuple[int, float]]:
+    """(samples, mean stochastic S over the tasks) of each evaluation in ``rows``, in order."""
+    by_samples: dict[int, list[float]] = defaultdict(list)
+    for row in rows:
+        if row["mode"] == "stochastic":
+            by_samples[int(row["samples"])].append(float(row["success"]))
+    return [(samples, float(np.mean(s))) for samples, s in sorted(by_samples.items())]
+
+
+def _decay_start(config: TrainConfig, run: RunDirectory, before: int | None, bar) -> int | None:
+    """Where the exploration decay starts, from the run's evaluations (so a resumed run finds the same)."""
+    start = log_std_decay_start(config.ppo, _stochastic_success(run.read_metrics()))
+    if start is not None and before is None and config.ppo.log_std_decay_success is not None and bar is not None:
+        bar.write(f"exploration decay starts at {start:,} samples (stochastic S reached "
+                  f"{config.ppo.log_std_decay_success})")
+    return start
+
+
 def _next_event(config: TrainConfig, iteration: int) -> int:
     """The next iteration at which to evaluate, checkpoint or stop."""
     events = [config.iterations] + [iteration + e - iteration % e for e in (config.eval_every, config.checkpoint_every) if e > 0]
@@ -235,6 +254,7 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
         final_rows = _evaluate(session, tasks)
         if bar is not None:
             bar.write(_summary(session.iteration, spi, final_rows))
+    monitor.decay_start = _decay_start(config, run, None, bar)
     while session.iteration < config.iterations:
         chunk = _next_event(config, session.iteration) - session.iteration
         session.model.learn(total_timesteps=chunk * spi, reset_num_timesteps=False, callback=monitor, progress_bar=False)
@@ -244,6 +264,7 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
         if _due(iteration, config.eval_every) or is_last:
             final_rows = _evaluate(session, tasks)
             monitor.eval_success = float(np.mean([r["success"] for r in final_rows if r["mode"] == "deterministic"]))
+            monitor.decay_start = _decay_start(config, run, monitor.decay_start, bar)
             if bar is not None:
                 bar.write(_summary(iteration, spi, final_rows))
         if _due(iteration, config.checkpoint_every) or iteration in config.checkpoint_at or is_last:
