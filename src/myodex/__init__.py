@@ -35,6 +35,13 @@ def make_vec_env(tasks: str | Sequence[str], num_envs: int, seed: int = 0, **con
     return MyoDexVecEnv(assign_tasks(resolve_tasks(tasks), num_envs), override(EnvConfig(), config), seed=seed)
 
 
+def load_prior(name: str):
+    """A policy shipped with the package, as a ``TrainedPolicy`` (``myodex priors`` lists them)."""
+    from myodex.rl.priors import load_prior as load
+
+    return load(name)
+
+
 def _register_gym_envs() -> None:
     """``myodex/<task>-v0`` (MyoHand) for every task, ``myodex/adroit-<task>-v0`` for every task with an
     Adroit pre-grasp."""
@@ -52,4 +59,4 @@ def _register_gym_envs() -> None:
 
 _register_gym_envs()
 
-__all__ = ["make_env", "make_vec_env", "__version__"]
+__all__ = ["make_env", "make_vec_env", "load_prior", "__version__"]

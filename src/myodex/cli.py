@@ -162,6 +162,20 @@ def _cmd_recipes(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_priors(args: argparse.Namespace) -> int:
+    from myodex.rl.priors import shipped_policies
+
+    entries = shipped_policies()
+    if args.json:
+        print(json.dumps(entries, indent=1))
+        return 0
+    for name, entry in entries.items():
+        print(f"{name} ({entry['tasks']}): {entry['summary']}")
+    print("Use a name wherever a checkpoint is accepted (eval, render, synergy, finetune --prior, distill "
+          "--experts) or myodex.load_prior(NAME); model cards: docs/prior.md.")
+    return 0
+
+
 def _cmd_plan(args: argparse.Namespace) -> int:
     from myodex.overrides import apply_overrides
     from myodex.rl.planning import PlanConfig, plan_task
@@ -397,6 +411,9 @@ def build_parser() -> argparse.ArgumentParser:
     recipes = sub.add_parser("recipes", help="the named training recipes and every setting each one changes")
     recipes.add_argument("--json", action="store_true")
     recipes.set_defaults(func=_cmd_recipes)
+    priors = sub.add_parser("priors", help="the trained policies shipped with the package")
+    priors.add_argument("--json", action="store_true")
+    priors.set_defaults(func=_cmd_priors)
 
     plan = sub.add_parser("plan", help="a demonstration by trajectory optimisation (open-loop CEM from the pre-grasp)")
     plan.add_argument("task")
@@ -416,7 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.set_defaults(func=_cmd_train)
 
     finetune = sub.add_parser("finetune", help="single-task PPO starting from a prior (policy, value, normalisation)")
-    finetune.add_argument("--prior", required=True, help="checkpoint, or a run directory for its latest")
+    finetune.add_argument("--prior", required=True, help="checkpoint, a run directory for its latest, or a shipped policy's name")
     finetune.add_argument("--task", required=True)
     finetune.add_argument("--reset-log-std", action="store_true",
                           help="restart exploration at ppo.log_std_init (default: keep the prior's)")
@@ -443,7 +460,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.set_defaults(func=_cmd_run)
 
     evaluate = sub.add_parser("eval", help="the paper's metrics of a checkpoint, per task (zero-shot works alike)")
-    evaluate.add_argument("checkpoint", help="iter_<N>.zip, or a run directory for its latest checkpoint")
+    evaluate.add_argument("checkpoint", help="iter_<N>.zip, a run directory for its latest checkpoint, or a shipped policy's name")
     evaluate.add_argument("--tasks", help="task, set or comma list (default: the tasks it was trained on)")
     defaults = _defaults(EvalJob)
     evaluate.add_argument("--episodes", type=int, default=defaults["episodes"])
@@ -462,7 +479,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.set_defaults(func=_cmd_eval)
 
     render = sub.add_parser("render", help="offscreen video of a policy rollout, target drawn as a ghost")
-    render.add_argument("checkpoint", help="iter_<N>.zip, or a run directory for its latest checkpoint")
+    render.add_argument("checkpoint", help="iter_<N>.zip, a run directory for its latest checkpoint, or a shipped policy's name")
     render.add_argument("--task", required=True)
     render.add_argument("--out", required=True, help="video path (.mp4)")
     render.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")

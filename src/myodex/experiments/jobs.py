@@ -20,6 +20,7 @@ from myodex import __version__
 from myodex.overrides import apply_overrides, from_fields
 from myodex.rl.config import (RESUMABLE_KEYS, DistillConfig, TrainConfig, budget_iterations, config_differences,
                                describe_differences)
+from myodex.rl.run_dir import under_root
 from myodex.system import write_atomic
 
 RUN_FILE = "run.json"
@@ -69,7 +70,7 @@ class FinetuneJob:
     kind: ClassVar[str] = "finetune"
 
     def rebased(self, root: Path) -> "FinetuneJob":
-        return dataclasses.replace(self, prior=str(_under(root, self.prior)))
+        return dataclasses.replace(self, prior=str(under_root(root, self.prior)))
 
     def execute(self, run_dir: Path, progress: bool) -> JobOutcome:
         return _train(finetune_config(self, run_dir.parent, pinned_prior(run_dir)), run_dir, progress)
@@ -81,7 +82,7 @@ class DistillJob:
     kind: ClassVar[str] = "distill"
 
     def rebased(self, root: Path) -> "DistillJob":
-        experts = tuple(str(_under(root, e)) for e in self.config.experts)
+        experts = tuple(str(under_root(root, e)) for e in self.config.experts)
         return dataclasses.replace(self, config=dataclasses.replace(self.config, experts=experts))
 
     def execute(self, run_dir: Path, progress: bool) -> JobOutcome:
@@ -107,8 +108,8 @@ class EvalJob:
     kind: ClassVar[str] = "eval"
 
     def rebased(self, root: Path) -> "EvalJob":
-        out = None if self.out is None else str(_under(root, self.out))
-        return dataclasses.replace(self, checkpoint=str(_under(root, self.checkpoint)), out=out)
+        out = None if self.out is None else str(under_root(root, self.out))
+        return dataclasses.replace(self, checkpoint=str(under_root(root, self.checkpoint)), out=out)
 
     def execute(self, run_dir: Path | None, progress: bool) -> JobOutcome:
         from myodex.rl import TrainedPolicy, evaluate
@@ -140,8 +141,8 @@ class SynergyJob:
     kind: ClassVar[str] = "synergy"
 
     def rebased(self, root: Path) -> "SynergyJob":
-        return dataclasses.replace(self, checkpoints=tuple(str(_under(root, c)) for c in self.checkpoints),
-                                   out=str(_under(root, self.out)))
+        return dataclasses.replace(self, checkpoints=tuple(str(under_root(root, c)) for c in self.checkpoints),
+                                   out=str(under_root(root, self.out)))
 
     def execute(self, run_dir: Path | None, progress: bool) -> JobOutcome:
         from myodex.analysis.synergy import analyse, write_outputs
@@ -175,10 +176,11 @@ def finetune_config(job: FinetuneJob, root: str | Path = ".", pinned: str | None
     prior checkpoint relative to ``root``: ``pinned`` (the one a resumed run began from), else the
     latest checkpoint of ``job.prior`` now."""
     from myodex.rl.policy import TrainedPolicy
+    from myodex.rl.priors import shipped_name_of
     from myodex.rl.recipes import get_recipe
     from myodex.rl.run_dir import resolve_checkpoint
 
-    checkpoint = _under(Path(root), pinned) if pinned else resolve_checkpoint(job.prior)
+    checkpoint = under_root(Path(root), pinned) if pinned else resolve_checkpoint(job.prior)
     prior = TrainedPolicy.load(checkpoint).train_config
     if job.recipe is None or job.recipe == prior.recipe:
         recipe, env, ppo = prior.recipe, dataclasses.replace(prior.env, num_threads=None), prior.ppo
@@ -190,7 +192,7 @@ def finetune_config(job: FinetuneJob, root: str | Path = ".", pinned: str | None
         tasks=_single_task(job.task), iterations=budget_iterations(job.iterations, job.samples, ppo.samples_per_iteration),
         num_envs=job.num_envs, seed=job.seed, eval_every=job.eval_every, eval_episodes=job.eval_episodes,
         checkpoint_every=job.checkpoint_every, checkpoint_at=job.checkpoint_at,
-        init_from=pinned or os.path.relpath(Path(checkpoint).absolute(), Path(root).absolute()),
+        init_from=pinned or shipped_name_of(checkpoint) or os.path.relpath(Path(checkpoint).absolute(), Path(root).absolute()),
         reset_log_std=job.reset_log_std, recipe=recipe, env=apply_overrides(env, job.env), ppo=ppo,
     )
 
@@ -268,7 +270,12 @@ def execute_stored(run_dir: str | Path, progress: bool = True) -> JobOutcome:
 
 
 def relative_to_root(path: str, run_dir: str | Path) -> str:
-    """A path the user typed (relative to the current directory), relative to ``run_dir``'s run root."""
+    """A path the user typed (relative to the current directory), relative to ``run_dir``'s run root
+    (a shipped policy's name stays a name)."""
+    from myodex.rl.priors import is_shipped_name
+
+    if is_shipped_name(path):
+        return path
     return os.path.relpath(Path(path).absolute(), Path(run_dir).absolute().parent)
 
 
@@ -290,5 +297,3 @@ def _single_task(name: str) -> str:
     return tasks[0].name
 
 
-def _under(root: Path, path: str) -> Path:
-    return Path(path) if Path(path).is_absolute() else Path(root) / path

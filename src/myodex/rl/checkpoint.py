@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from myodex import __version__
 from myodex.system import write_atomic
 
 FORMAT = "myodex-checkpoint-1"
@@ -62,7 +63,10 @@ def read_checkpoint(path: str | Path, env=None):
 
     path = Path(path)
     if not path.is_file():
-        raise CheckpointError(f"{path}: no such checkpoint file")
+        from myodex.rl.priors import shipped_policies
+
+        hint = f" (shipped policies: {', '.join(sorted(shipped_policies()))})" if len(path.parts) == 1 else ""
+        raise CheckpointError(f"{path}: no such checkpoint file{hint}")
     try:
         with zipfile.ZipFile(path) as zf:
             names = set(zf.namelist())
@@ -81,7 +85,9 @@ def read_checkpoint(path: str | Path, env=None):
         raise CheckpointError(f"{path}: corrupt checkpoint ({type(error).__name__}: {error}); "
                               "delete it to resume from an earlier one") from None
     if header.get("format") != FORMAT:
-        raise CheckpointError(f"{path}: format {header.get('format')!r}, this myodex reads {FORMAT!r}")
+        written_by = header.get("config", {}).get("myodex_version", "unknown")
+        raise CheckpointError(f"{path}: format {header.get('format')!r} (written by myodex {written_by}); this "
+                              f"myodex ({__version__}) reads {FORMAT!r}: install the myodex that wrote it")
     try:
         model = PPO.load(io.BytesIO(model_bytes), env=env, device="cpu")
     except ValueError as error:  # SB3: observation/action spaces differ from the env's

@@ -40,6 +40,11 @@ class TrainedPolicy:
 
     def distribution(self, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mean and standard deviation of the (unsquashed) Gaussian policy for a batch."""
+        width = self.stats.mean.shape[-1]
+        if np.shape(observation)[-1] != width:
+            raise ValueError(f"{self.path}: the policy observes {width} floats, this observation has "
+                             f"{np.shape(observation)[-1]}: make the env with the policy's settings "
+                             "(policy.train_config.env; e.g. observe_activations, target_lookahead, robot)")
         obs = torch.as_tensor(self.stats.normalize(observation))
         with torch.no_grad():
             distribution = self.model.policy.get_distribution(obs).distribution

@@ -151,7 +151,12 @@ class RunDirectory:
 
 
 def resolve_checkpoint(path: str | Path) -> Path:
-    """A checkpoint file, or a run directory / its checkpoints folder meaning its latest checkpoint."""
+    """A checkpoint file, a run directory / its checkpoints folder meaning its latest checkpoint, or
+    the name of a shipped policy (``myodex.rl.priors``; an existing path of that name wins)."""
+    from myodex.rl.priors import is_shipped_name, shipped_path
+
+    if is_shipped_name(path):
+        return shipped_path(str(path))
     path = Path(path)
     if path.is_dir():
         run = RunDirectory(path.parent if path.name == "checkpoints" else path)
@@ -160,6 +165,15 @@ def resolve_checkpoint(path: str | Path) -> Path:
             raise CheckpointError(f"{path}: no checkpoint yet (no {run.latest_path})")
         return latest
     return path
+
+
+def under_root(root: str | Path, path: str | Path) -> Path:
+    """A path stored relative to a run root, made usable (absolute paths and shipped policy names as they are)."""
+    from myodex.rl.priors import is_shipped_name
+
+    if Path(path).is_absolute() or is_shipped_name(path, root):
+        return Path(path)
+    return Path(root) / path
 
 
 def _typed_row(raw: dict[str, str]) -> dict[str, Any]:

@@ -31,7 +31,7 @@ from myodex.rl.checkpoint import ObservationStats, read_checkpoint, save_checkpo
 from myodex.rl.config import PPOConfig, TrainConfig, log_std_ceiling, log_std_decay_start
 from myodex.rl.evaluation import EVAL_SEED_OFFSET, MODES, evaluate
 from myodex.rl.policy import TrainedPolicy
-from myodex.rl.run_dir import RunDirectory
+from myodex.rl.run_dir import RunDirectory, under_root
 from myodex.tasks import resolve_tasks
 
 _ACTIVATION = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU}
@@ -130,7 +130,7 @@ def initialise_from_prior(model: PPO, env: VecNormalize, config: TrainConfig, ru
     """Fine-tuning: policy, value function and observation statistics from the prior checkpoint
     (the optimizer starts fresh, as for any new PPO run). A relative ``init_from`` is relative to
     the run root, the run directory's parent."""
-    prior = TrainedPolicy.load(run_root / config.init_from)
+    prior = TrainedPolicy.load(under_root(run_root, config.init_from))
     try:
         model.policy.load_state_dict(prior.model.policy.state_dict())
     except RuntimeError as error:
