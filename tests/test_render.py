@@ -78,3 +78,18 @@ def test_the_target_ghost_has_the_objects_shape(scene):
     ghost = _changed(background, renderer.frame(away, pos, quat))  # the ghost where the object was, no object
     assert real.mean() > 0.005
     assert (real & ghost).sum() / (real | ghost).sum() > 0.8
+
+
+def test_the_hand_and_the_object_fill_the_picture_uncut(scene):
+    """Framed on the first state: the object is fully inside the picture and large, the hand beside it."""
+    renderer, qpos, (pos, quat) = scene
+    far = pos + np.array([0.0, 0.0, 50.0])
+    away, no_hand = qpos.copy(), qpos.copy()
+    away[OBJECT_POS] += np.array([0.0, 0.0, 50.0])
+    no_hand[2] += 50.0  # the shoulder's vertical slide: the arm and hand out of view
+    full = renderer.frame(qpos, far, quat)
+    rows, cols = np.nonzero(_changed(renderer.frame(away, far, quat), full))  # the object's pixels
+    assert rows.min() > 0 and cols.min() > 0 and rows.max() < 359 and cols.max() < 479  # not cut by an edge
+    assert len(rows) / full[..., 0].size > 0.03  # measured 0.062 (0.013 from the earlier far, fixed view)
+    hand = _changed(renderer.frame(no_hand, far, quat), full)
+    assert hand.mean() > 0.03

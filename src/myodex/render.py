@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 
 from myodex import physics, rotations
+from myodex.robots import get_robot
 from myodex.env.rollout import rollout
 from myodex.tasks import CONTROL_DT, Task
 
@@ -37,16 +38,30 @@ class EpisodeRenderer:
         self.options.sitegroup[:] = 0  # the scene's own target site is replaced by the ghost
         for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
             self.renderer.scene.flags[flag] = 0  # software GL: several times faster without them
-        # Frame the whole reference: look at its centre from far enough to see its extent.
-        path = task.reference.object_pos + self._rest
+        if robot == "myohand":  # the 39 muscle paths hide the fingers and the object
+            self.options.flags[mujoco.mjtVisFlag.mjVIS_TENDON] = 0
+        self._wrist = self.model.body(get_robot(robot).wrist_body).id
+        self._forearm = self.model.body_parentid[self._wrist]
         self.camera = mujoco.MjvCamera()
-        self.camera.lookat[:] = (path.min(axis=0) + path.max(axis=0)) / 2
-        self.camera.distance = 0.6 + 1.5 * float(np.ptp(path, axis=0).max())
-        self.camera.azimuth, self.camera.elevation = 120.0, -25.0
+        self._framed = False
+
+    def _frame_camera(self) -> None:
+        """Look at the box around the object's reference path and the wrist, from the side of the
+        forearm and a little in front of it, close enough that both fill the picture."""
+        path = self.task.reference.object_pos + self._rest
+        points = np.vstack([path, self.data.xpos[self._wrist]])
+        self.camera.lookat[:] = (points.min(axis=0) + points.max(axis=0)) / 2
+        self.camera.distance = 0.35 + 1.5 * float(np.ptp(points, axis=0).max())
+        forearm = self.data.xpos[self._wrist] - self.data.xpos[self._forearm]
+        self.camera.azimuth = float(np.degrees(np.arctan2(forearm[1], forearm[0]))) - 30.0
+        self.camera.elevation = -25.0
+        self._framed = True
 
     def frame(self, qpos: np.ndarray, target_pos: np.ndarray, target_quat: np.ndarray) -> np.ndarray:
         self.data.qpos[:] = qpos
         mujoco.mj_forward(self.model, self.data)
+        if not self._framed:  # framed on the episode's first state (the pre-grasp)
+            self._frame_camera()
         self.renderer.update_scene(self.data, self.camera, self.options)
         scene = self.renderer.scene
         if scene.ngeom < scene.maxgeom:
