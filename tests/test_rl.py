@@ -489,3 +489,16 @@ def test_typed_runs_resume_with_myodex_run_and_pin_the_prior(trained_run, tmp_pa
         store_job("ft", dataclasses.replace(job, seed=7))
     assert main(["run", str(tmp_path)]) == 2  # not a run directory: a clear error
     assert "has no run.json" in capsys.readouterr().err
+
+
+def test_network_updates_use_the_runs_physics_threads(tmp_path):
+    """Concurrent runs with one physics thread each must not each start one torch thread per core."""
+    import torch
+
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        train(_tiny(iterations=1, eval_every=0, env=EnvConfig(num_threads=1)), tmp_path, progress=False)
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)

@@ -26,6 +26,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecNormalize
 
+from myodex.env.backend import default_thread_count
 from myodex.env.vec_env import MyoDexVecEnv, assign_tasks
 from myodex.rl.checkpoint import ObservationStats, read_checkpoint, save_checkpoint
 from myodex.rl.config import PPOConfig, TrainConfig, log_std_ceiling, log_std_decay_start
@@ -239,6 +240,9 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
     next event, evaluating and checkpointing at the configured intervals and at the end."""
     run = RunDirectory(run_dir)
     run.prepare(config.to_dict(), upgrade=lambda stored: TrainConfig.from_dict(stored).to_dict())
+    # The network updates use as many threads as the physics: torch's default (one per core) in each of
+    # several concurrent runs given one physics thread each oversubscribes the cores.
+    torch.set_num_threads(max(1, config.env.num_threads or default_thread_count()))
     tasks = resolve_tasks(config.tasks)
     session = _resume_or_build(config, run)
     spi = config.ppo.samples_per_iteration
