@@ -20,13 +20,16 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e ".[dev]"
 	touch $(STAMP)
 
-# A small-budget training run end to end: train (resumable), evaluate, plot, render.
-DEMO_RUN ?= runs/demo
+# The main job at a small budget: the shipped duck-lift expert lifting the duck (video), then a
+# fine-tuning from it on an unseen lift task (resumable), evaluated, plotted and rendered.
+DEMO_RUN ?= runs/demo-finetune
 demo: $(STAMP) system-deps
-	$(VENV)/bin/myodex train --tasks duck-lift --iterations 3 --run-dir $(DEMO_RUN) --eval-every 1 --eval-episodes 2
+	$(VENV)/bin/myodex priors
+	$(VENV)/bin/myodex render duck-lift-expert --task duck-lift --out out/demo_expert_duck-lift.mp4
+	$(VENV)/bin/myodex finetune --prior duck-lift-expert --task mouse-lift --iterations 3 --run-dir $(DEMO_RUN) --eval-every 1 --eval-episodes 2
 	$(VENV)/bin/myodex eval $(DEMO_RUN) --episodes 5
 	$(VENV)/bin/myodex plot $(DEMO_RUN) --out out/demo_curves.png
-	$(VENV)/bin/myodex render $(DEMO_RUN) --task duck-lift --out out/demo_duck-lift.mp4
+	$(VENV)/bin/myodex render $(DEMO_RUN) --task mouse-lift --out out/demo_mouse-lift.mp4
 
 test: $(STAMP) system-deps
 	$(PY) -m pytest -q
