@@ -170,7 +170,8 @@ def test_incompatible_env_is_a_clear_error(trained_run):
 
 
 def test_initial_policy_mean_is_the_pregrasp_hold(tmp_path):
-    from myodex.rl.training import build_model, make_training_env
+    from myodex.rl.algorithms import build_model
+    from myodex.rl.training import make_training_env
 
     model = build_model(make_training_env(_tiny()), _tiny())
     assert np.all(model.policy.action_net.bias.detach().numpy() == 0.0)
@@ -502,3 +503,72 @@ def test_network_updates_use_the_runs_physics_threads(tmp_path):
         assert torch.get_num_threads() == 1
     finally:
         torch.set_num_threads(before)
+
+
+OFF_POLICY_TINY = ("buffer_size=2000", "learning_starts=64", "batch_size=32", "gradient_steps=1",
+                   "policy_layers=32,32", "critic_layers=32,32")
+
+
+@pytest.mark.parametrize("algorithm", ["sac", "tqc", "crossq"])
+def test_off_policy_runs_resume_with_their_replay_buffer(tmp_path, algorithm):
+    """Train, checkpoint with the buffer, resume exactly; evaluate through the one policy interface."""
+    from myodex.overrides import apply_overrides
+    from myodex.rl.config import OffPolicyConfig
+
+    config = _tiny(iterations=3, eval_every=3, checkpoint_every=1, algorithm=algorithm,
+                   off_policy=apply_overrides(OffPolicyConfig(), OFF_POLICY_TINY))
+    train(dataclasses.replace(config, iterations=2), tmp_path, progress=False)
+    buffers = sorted(p.name for p in tmp_path.glob("replay_buffer_iter_*"))
+    assert buffers == ["replay_buffer_iter_2.pkl"]  # only the latest checkpoint's, no partial file left
+    policy = TrainedPolicy.load(tmp_path)
+    assert policy.header["config"]["algorithm"] == algorithm and policy.squash is np.tanh
+    stored = policy.model.replay_buffer  # not in the checkpoint: loaded separately on resume
+    assert stored is None or stored.size() == 0
+    result = train(config, tmp_path, progress=False)
+    assert result.iteration == 3 and (tmp_path / "replay_buffer_iter_3.pkl").is_file()
+    rows = [r for r in result.final_metrics if r["mode"] == "stochastic"]
+    assert len(rows) == 2 and all(0.0 <= r["success"] <= 1.0 for r in rows)
+    actions = policy.act(np.zeros((3, policy.stats.mean.shape[0]), dtype=np.float32), False, np.random.default_rng(0))
+    assert np.all(np.abs(actions) < 1.0)  # tanh-squashed samples stay strictly inside the box
+
+
+def test_off_policy_resume_without_its_buffer_refills_before_updating(tmp_path, capsys):
+    from myodex.overrides import apply_overrides
+    from myodex.rl.config import OffPolicyConfig
+    from myodex.rl.training import _resume_or_build, _TrainingMonitor
+
+    config = _tiny(iterations=1, eval_every=0, checkpoint_every=1, algorithm="sac",
+                   off_policy=apply_overrides(OffPolicyConfig(), OFF_POLICY_TINY))
+    train(config, tmp_path, progress=False)
+    (tmp_path / "replay_buffer_iter_1.pkl").unlink()
+    weights = {k: v.clone() for k, v in TrainedPolicy.load(tmp_path).model.policy.state_dict().items()}
+    session = _resume_or_build(dataclasses.replace(config, iterations=2), RunDirectory(tmp_path))
+    assert "refilling it with the current policy for 64 samples" in capsys.readouterr().err
+    assert session.refill_until == 64 + 64
+    monitor = _TrainingMonitor(None, config.ppo)
+    monitor.refill_until = session.refill_until
+    session.model.learn(total_timesteps=60, reset_num_timesteps=False, callback=monitor, progress_bar=False)
+    after = session.model.policy.state_dict()
+    assert all(torch_equal(weights[k], after[k]) for k in weights)  # no update while refilling
+    assert session.model.replay_buffer.size() * 4 == 60 and session.model.gradient_steps == 0
+    session.model.learn(total_timesteps=4, reset_num_timesteps=False, callback=monitor, progress_bar=False)
+    after = session.model.policy.state_dict()
+    assert session.model.gradient_steps == 1 and monitor.refill_until is None  # refilled: updates are back on
+    assert not all(torch_equal(weights[k], after[k]) for k in weights)
+
+
+def torch_equal(a, b) -> bool:
+    import torch
+
+    return bool(torch.equal(a, b))
+
+
+def test_off_policy_rejects_ppo_only_options():
+    from myodex.rl.recipes import get_recipe
+
+    with pytest.raises(ValueError, match="exploration schedule .* is PPO's; sac"):
+        _tiny(algorithm="sac", ppo=dataclasses.replace(TINY_PPO, final_log_std=-3.0))
+    with pytest.raises(ValueError, match="algorithm must be one of"):
+        _tiny(algorithm="ddpg")
+    config = get_recipe("sac-shaped").train_config("duck-lift", samples=100_000, off_policy=("gradient_steps=4",))
+    assert config.algorithm == "sac" and config.off_policy.gradient_steps == 4 and config.env.reference_init == 0.5

@@ -126,7 +126,8 @@ def measure_train_throughput(tasks, num_envs: int = 32, iterations: int = 4, see
     env-steps of random actions on an identical vector env, after one warm-up iteration each."""
     from myodex.env.vec_env import MyoDexVecEnv
     from myodex.rl.config import TrainConfig
-    from myodex.rl.training import build_model, make_training_env
+    from myodex.rl.algorithms import build_model
+    from myodex.rl.training import make_training_env
 
     config = TrainConfig(tasks=",".join(tasks) if not isinstance(tasks, str) else tasks, num_envs=num_envs, seed=seed)
     spi = config.ppo.samples_per_iteration
@@ -162,7 +163,7 @@ def measure_paper_stack(task: str, num_envs: int = 4, iterations: int = 2, subpr
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     from myodex.rl.config import TrainConfig
-    from myodex.rl.training import build_model
+    from myodex.rl.algorithms import build_model
 
     factories = [functools.partial(make_track_env, task) for _ in range(num_envs)]
     venv = SubprocVecEnv(factories) if subprocess else DummyVecEnv(factories)

@@ -155,10 +155,13 @@ def _cmd_recipes(args: argparse.Namespace) -> int:
         return 0
     for recipe in RECIPES.values():
         print(f"{recipe.name}{' (default)' if recipe.name == DEFAULT_RECIPE else ''}: {recipe.summary}")
-        for label, overrides in (("env", recipe.env), ("ppo", recipe.ppo)):
+        if recipe.algorithm != "ppo":
+            print(f"  algorithm {recipe.algorithm}")
+        for label, overrides in (("env", recipe.env), ("ppo", recipe.ppo), ("off-policy", recipe.off_policy)):
             if overrides:
                 print(f"  --{label} " + f" --{label} ".join(overrides))
-    print("Every other setting: the defaults of EnvConfig and PPOConfig (docs/environment.md, docs/training.md).")
+    print("Every other setting: the defaults of EnvConfig, PPOConfig and OffPolicyConfig (docs/environment.md, "
+          "docs/training.md).")
     return 0
 
 
@@ -196,7 +199,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from myodex.rl.recipes import get_recipe
 
     config = get_recipe(args.recipe).train_config(args.tasks, args.iterations, args.samples, args.env, args.ppo,
-                                                  **_run_options(args))
+                                                  args.off_policy, **_run_options(args))
     return _run_job(TrainJob(config), args)
 
 
@@ -205,7 +208,7 @@ def _cmd_finetune(args: argparse.Namespace) -> int:
 
     job = FinetuneJob(prior=relative_to_root(args.prior, args.run_dir), task=args.task, iterations=args.iterations,
                       samples=args.samples, recipe=args.recipe, env=tuple(args.env), ppo=tuple(args.ppo),
-                      reset_log_std=args.reset_log_std, **_run_options(args))
+                      off_policy=tuple(args.off_policy), reset_log_std=args.reset_log_std, **_run_options(args))
     return _run_job(job, args)
 
 
@@ -556,6 +559,8 @@ def _training_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override (repeatable)")
     _robot_option(parser)
     parser.add_argument("--ppo", action="append", default=[], metavar="KEY=VALUE", help="PPOConfig override (repeatable)")
+    parser.add_argument("--off-policy", action="append", default=[], metavar="KEY=VALUE",
+                        help="OffPolicyConfig override for the SAC / TQC / CrossQ recipes (repeatable)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 

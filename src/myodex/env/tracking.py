@@ -242,8 +242,9 @@ class TrackingBatch:
             ctrl[:, NUM_ARM:] = (muscle + 1.0) / 2.0
         return ctrl
 
-    def expected_controls(self, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
-        """E[controls(clip(a))] for actions a ~ N(mean, diag(std^2)), per env, by Gauss-Hermite quadrature.
+    def expected_controls(self, mean: np.ndarray, std: np.ndarray, squash=None) -> np.ndarray:
+        """E[controls(squash(a))] for a ~ N(mean, diag(std^2)), per env, by Gauss-Hermite quadrature;
+        ``squash`` maps into the action box (default: clip at +-1, PPO's; tanh for SAC-like policies).
 
         The action map is elementwise, so the expectation factorises over action dimensions. Under a
         nonlinear map (the sigmoid, the piecewise-affine hold, the clip at +-1) this is not the control
@@ -253,7 +254,8 @@ class TrackingBatch:
         weights = weights / np.sqrt(np.pi)
         expected = np.zeros((self.num_envs, self.backend.nu))
         for node, weight in zip(nodes, weights):
-            expected += weight * self.controls(np.clip(mean + np.sqrt(2.0) * std * node, -1.0, 1.0))
+            actions = mean + np.sqrt(2.0) * std * node
+            expected += weight * self.controls(np.clip(actions, -1.0, 1.0) if squash is None else squash(actions))
         return expected
 
     def step_controls(self, ctrl: np.ndarray) -> StepResult:

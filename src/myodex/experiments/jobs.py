@@ -51,7 +51,8 @@ class TrainJob:
 class FinetuneJob:
     """Single-task PPO from a prior checkpoint (``prior``: a checkpoint or a run directory, meaning
     its latest checkpoint when the fine-tuning starts; a resumed fine-tuning keeps the one it began
-    from). Network, environment layout and PPO settings are the prior's, or ``recipe``'s."""
+    from). Algorithm, network, environment layout and learner settings are the prior's, or ``recipe``'s
+    (of the same algorithm)."""
 
     prior: str
     task: str
@@ -60,6 +61,7 @@ class FinetuneJob:
     recipe: str | None = None  # None: the prior's own recipe, as it was trained
     env: tuple[str, ...] = ()  # KEY=VALUE overrides on the recipe's
     ppo: tuple[str, ...] = ()
+    off_policy: tuple[str, ...] = ()
     reset_log_std: bool = False
     seed: int = _TRAIN_DEFAULTS["seed"]
     num_envs: int = _TRAIN_DEFAULTS["num_envs"]
@@ -183,17 +185,23 @@ def finetune_config(job: FinetuneJob, root: str | Path = ".", pinned: str | None
     checkpoint = under_root(Path(root), pinned) if pinned else resolve_checkpoint(job.prior)
     prior = TrainedPolicy.load(checkpoint).train_config
     if job.recipe is None or job.recipe == prior.recipe:
-        recipe, env, ppo = prior.recipe, dataclasses.replace(prior.env, num_threads=None), prior.ppo
+        recipe, algorithm, env, ppo, off_policy = (prior.recipe, prior.algorithm, dataclasses.replace(prior.env, num_threads=None),
+                                                   prior.ppo, prior.off_policy)
     else:
         chosen = get_recipe(job.recipe)
-        recipe, env, ppo = chosen.name, chosen.env_config(), chosen.ppo_config(prior.ppo)
-    ppo = apply_overrides(ppo, job.ppo)
+        recipe, algorithm, env = chosen.name, chosen.algorithm, chosen.env_config()
+        ppo, off_policy = chosen.ppo_config(prior.ppo), chosen.off_policy_config(prior.off_policy)
+    if algorithm != prior.algorithm:
+        raise ValueError(f"recipe {recipe!r} trains with {algorithm}, the prior was trained with {prior.algorithm}: "
+                         "fine-tune with a recipe of the same algorithm")
+    ppo, off_policy = apply_overrides(ppo, job.ppo), apply_overrides(off_policy, job.off_policy)
     return TrainConfig(
         tasks=_single_task(job.task), iterations=budget_iterations(job.iterations, job.samples, ppo.samples_per_iteration),
         num_envs=job.num_envs, seed=job.seed, eval_every=job.eval_every, eval_episodes=job.eval_episodes,
         checkpoint_every=job.checkpoint_every, checkpoint_at=job.checkpoint_at,
         init_from=pinned or shipped_name_of(checkpoint) or os.path.relpath(Path(checkpoint).absolute(), Path(root).absolute()),
-        reset_log_std=job.reset_log_std, recipe=recipe, env=apply_overrides(env, job.env), ppo=ppo,
+        reset_log_std=job.reset_log_std, recipe=recipe, algorithm=algorithm, env=apply_overrides(env, job.env), ppo=ppo,
+        off_policy=off_policy,
     )
 
 

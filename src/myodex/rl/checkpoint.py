@@ -4,7 +4,7 @@ statistics and a JSON header, written atomically (``myodex.rl.policy.TrainedPoli
 Layout of ``iter_<N>.zip``::
 
     checkpoint.json       format, iteration, samples, wall time, the run's TrainConfig as a dict
-    model.zip             stable_baselines3 ``PPO.save`` (weights, optimizer state, hyperparameters)
+    model.zip             the algorithm's ``save`` (weights, optimizer state, hyperparameters; no replay buffer)
     observation_rms.npz   running mean / var / count used to normalise observations
 """
 
@@ -59,7 +59,7 @@ def save_checkpoint(path: Path, model, stats: ObservationStats, header: dict[str
 
 def read_checkpoint(path: str | Path, env=None):
     """Returns ``(model, stats, header)``; any defect raises ``CheckpointError`` naming ``path``."""
-    from stable_baselines3 import PPO
+    from myodex.rl.algorithms import algorithm_class
 
     path = Path(path)
     if not path.is_file():
@@ -89,7 +89,8 @@ def read_checkpoint(path: str | Path, env=None):
         raise CheckpointError(f"{path}: format {header.get('format')!r} (written by myodex {written_by}); this "
                               f"myodex ({__version__}) reads {FORMAT!r}: install the myodex that wrote it")
     try:
-        model = PPO.load(io.BytesIO(model_bytes), env=env, device="cpu")
+        model = algorithm_class(header.get("config", {}).get("algorithm", "ppo")).load(
+            io.BytesIO(model_bytes), env=env, device="cpu")
     except ValueError as error:  # SB3: observation/action spaces differ from the env's
         raise CheckpointError(f"{path}: incompatible with this environment ({error})") from None
     except Exception as error:  # noqa: BLE001 - torch/pickle raise many types for damaged payloads

@@ -62,6 +62,39 @@ class PPOConfig:
 
 
 ACTIVATIONS = ("tanh", "relu", "elu")
+# The learners: on-policy PPO (the paper's), off-policy SAC (stable-baselines3), TQC and CrossQ (sb3-contrib).
+ALGORITHMS = ("ppo", "sac", "tqc", "crossq")
+
+
+@dataclass(frozen=True)
+class OffPolicyConfig:
+    """SAC / TQC / CrossQ settings (stable-baselines3's defaults unless noted). One update step per
+    ``train_freq`` batched env steps does ``gradient_steps`` gradient steps, so with 32 envs the
+    defaults make 8 / 32 = 0.25 updates per sample. Evaluation and checkpoints still come every
+    ``ppo.samples_per_iteration`` samples (one "iteration"), as for PPO."""
+
+    learning_rate: float = 3e-4
+    buffer_size: int = 1_000_000  # transitions
+    learning_starts: int = 10_000  # samples of the initial policy before the first update (SB3: 100)
+    batch_size: int = 256
+    tau: float = 0.005  # target network averaging (CrossQ has no target network)
+    gamma: float = 0.99
+    train_freq: int = 1  # batched env steps between updates
+    gradient_steps: int = 8
+    policy_layers: tuple[int, ...] = (256, 256)
+    critic_layers: tuple[int, ...] = (256, 256)
+    ent_coef: str = "auto"  # "auto" (learned, SB3) or a float as text, e.g. "0.01"
+    policy_delay: int = 3  # CrossQ only: critic updates per actor update (sb3-contrib's default)
+    save_replay_buffer: bool = True  # beside every checkpoint, so a resumed run continues exactly
+
+    def __post_init__(self):
+        if min(self.buffer_size, self.batch_size, self.train_freq, self.gradient_steps, self.policy_delay) < 1:
+            raise ValueError("buffer_size, batch_size, train_freq, gradient_steps and policy_delay must be >= 1")
+        if self.ent_coef != "auto":
+            try:
+                float(self.ent_coef.removeprefix("auto_"))
+            except ValueError:
+                raise ValueError(f"ent_coef must be 'auto', 'auto_<init>' or a number, got {self.ent_coef!r}") from None
 
 
 def log_std_decay_start(ppo: PPOConfig, evaluations: Iterable[tuple[int, float]] = ()) -> int | None:
@@ -102,8 +135,10 @@ class TrainConfig:
     init_from: str | None = None  # checkpoint to start from (fine-tuning), relative to the run root; None: from scratch
     reset_log_std: bool = False  # fine-tuning: restart exploration at ppo.log_std_init instead of the prior's
     recipe: str = "paper"  # the named recipe env and ppo started from (myodex.rl.recipes); runs before recipes: paper
+    algorithm: str = "ppo"  # one of ALGORITHMS; the off-policy ones read off_policy (ppo: its iteration size only)
     env: EnvConfig = field(default_factory=EnvConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
+    off_policy: OffPolicyConfig = field(default_factory=OffPolicyConfig)
 
     def __post_init__(self):
         if self.iterations < 1:
@@ -116,8 +151,18 @@ class TrainConfig:
             )
         if min(self.eval_every, self.checkpoint_every, self.eval_episodes - 1, self.keep_checkpoints - 1) < 0:
             raise ValueError("eval_every and checkpoint_every must be >= 0, eval_episodes and keep_checkpoints >= 1")
+        if self.algorithm not in ALGORITHMS:
+            raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {self.algorithm!r}")
+        if self.algorithm != "ppo" and self.ppo.final_log_std is not None:
+            raise ValueError(f"the exploration schedule (ppo.final_log_std) is PPO's; {self.algorithm} learns its "
+                             "entropy (off_policy.ent_coef)")
         if self.ppo.log_std_decay_success is not None and self.eval_every == 0:
             raise ValueError("ppo.log_std_decay_success is checked at the periodic evaluations: set --eval-every > 0")
+
+    @property
+    def samples_per_iteration(self) -> int:
+        """The unit of budgets, evaluations and checkpoints, for every algorithm."""
+        return self.ppo.samples_per_iteration
 
     @property
     def n_steps(self) -> int:
@@ -141,6 +186,7 @@ class TrainConfig:
         env.setdefault("pregrasp", "shipped")  # and started from the shipped pre-grasps
         data["env"] = from_fields(EnvConfig, env)
         data["ppo"] = from_fields(PPOConfig, data.get("ppo", {}))
+        data["off_policy"] = from_fields(OffPolicyConfig, data.get("off_policy", {}))
         return from_fields(cls, data)
 
 

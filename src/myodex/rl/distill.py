@@ -37,7 +37,8 @@ from myodex.system import write_atomic
 from myodex.rl.config import DistillConfig, TrainConfig
 from myodex.rl.evaluation import EVAL_SEED_OFFSET, evaluate
 from myodex.rl.run_dir import RunDirectory, resolve_checkpoint
-from myodex.rl.training import build_model, make_training_env
+from myodex.rl.algorithms import build_model
+from myodex.rl.training import make_training_env
 from myodex.tasks import resolve_tasks
 
 
@@ -63,8 +64,8 @@ def collect(policy: TrainedPolicy, samples: int, num_envs: int, seed: int, progr
 
     def step(observation: np.ndarray):
         mean, std = policy.distribution(observation)
-        labels.append(np.clip(mean, -1.0, 1.0))
-        return batch.step(np.clip(mean + std * rng.standard_normal(mean.shape), -1.0, 1.0))
+        labels.append(policy.squash(mean))  # the expert's deterministic action (any algorithm); the student is PPO
+        return batch.step(policy.squash(mean + std * rng.standard_normal(mean.shape)))
 
     for k, done in enumerate(rollout(batch, step, steps=steps)):
         rows = slice(k * batch.num_envs, (k + 1) * batch.num_envs)

@@ -62,9 +62,9 @@ def evaluate(
     def step(observation: np.ndarray):
         mean, std = policy.distribution(observation)
         sample = mean + std * rng.standard_normal(mean.shape).astype(np.float32)
-        controls = batch.controls(np.clip(np.where((mode_of == "stochastic")[:, None], sample, mean), -1.0, 1.0))
+        controls = batch.controls(policy.squash(np.where((mode_of == "stochastic")[:, None], sample, mean)))
         if expected.any():
-            controls[expected] = batch.expected_controls(mean, std)[expected]
+            controls[expected] = batch.expected_controls(mean, std, policy.squash)[expected]
         return batch.step_controls(controls)
 
     finished: list[dict[str, Any]] = [{}] * len(slots)

@@ -5,11 +5,12 @@ training used (``ObservationStats.normalize``, tested equal to SB3's ``VecNormal
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import torch
 
+from myodex.rl.algorithms import action_distribution, squash
 from myodex.rl.checkpoint import ObservationStats, read_checkpoint
 from myodex.rl.config import TrainConfig
 from myodex.rl.run_dir import resolve_checkpoint
@@ -45,14 +46,16 @@ class TrainedPolicy:
             raise ValueError(f"{self.path}: the policy observes {width} floats, this observation has "
                              f"{np.shape(observation)[-1]}: make the env with the policy's settings "
                              "(policy.train_config.env; e.g. observe_activations, target_lookahead, robot)")
-        obs = torch.as_tensor(self.stats.normalize(observation))
-        with torch.no_grad():
-            distribution = self.model.policy.get_distribution(obs).distribution
-            return distribution.mean.numpy(), distribution.stddev.numpy()
+        return action_distribution(self.model, torch.as_tensor(self.stats.normalize(observation)))
+
+    @property
+    def squash(self) -> Callable[[np.ndarray], np.ndarray]:
+        """Maps the Gaussian's samples into the action box: clip (PPO) or tanh (SAC, TQC, CrossQ)."""
+        return squash(self.header.get("config", {}).get("algorithm", "ppo"))
 
     def act(self, observation: np.ndarray, deterministic: bool | np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Actions for a batch; ``deterministic`` may be one flag or one per row."""
         mean, std = self.distribution(observation)
         sample = mean + std * rng.standard_normal(mean.shape).astype(np.float32)
         mask = np.broadcast_to(np.asarray(deterministic, dtype=bool), mean.shape[:1])
-        return np.clip(np.where(mask[:, None], mean, sample), -1.0, 1.0)
+        return self.squash(np.where(mask[:, None], mean, sample))

@@ -1,4 +1,4 @@
-"""Named training recipes: which reward, initial states and PPO settings a run starts from.
+"""Named training recipes: which algorithm, reward, initial states and learner settings a run starts from.
 
 A recipe is a set of overrides on the defaults of ``EnvConfig`` and ``PPOConfig`` (the paper's
 hyperparameters, TCDM's where the paper is silent), written in the same ``KEY=VALUE`` form as the
@@ -13,7 +13,7 @@ from typing import Any, Sequence
 
 from myodex.env.config import EnvConfig
 from myodex.overrides import apply_overrides
-from myodex.rl.config import PPOConfig, TrainConfig, budget_iterations
+from myodex.rl.config import OffPolicyConfig, PPOConfig, TrainConfig, budget_iterations
 
 MYOSUITE_SCENE = ("arm_dynamics=myosuite", "contact_model=myosuite", "object_collision=myosuite", "pregrasp=shipped")
 
@@ -24,6 +24,8 @@ class Recipe:
     summary: str
     env: tuple[str, ...] = ()  # EnvConfig overrides
     ppo: tuple[str, ...] = ()  # PPOConfig overrides
+    algorithm: str = "ppo"  # myodex.rl.config.ALGORITHMS
+    off_policy: tuple[str, ...] = ()  # OffPolicyConfig overrides (SAC, TQC, CrossQ)
 
     def env_config(self, base: EnvConfig | None = None) -> EnvConfig:
         return apply_overrides(base or EnvConfig(), self.env)
@@ -31,13 +33,19 @@ class Recipe:
     def ppo_config(self, base: PPOConfig | None = None) -> PPOConfig:
         return apply_overrides(base or PPOConfig(), self.ppo)
 
+    def off_policy_config(self, base: OffPolicyConfig | None = None) -> OffPolicyConfig:
+        return apply_overrides(base or OffPolicyConfig(), self.off_policy)
+
     def train_config(self, tasks: str, iterations: int | None = None, samples: int | None = None,
-                     env: Sequence[str] = (), ppo: Sequence[str] = (), **options: Any) -> TrainConfig:
-        """A training run from this recipe: the user's ``env`` / ``ppo`` overrides on top, the budget
-        in iterations or samples (default: the paper's), ``options`` the other TrainConfig fields."""
+                     env: Sequence[str] = (), ppo: Sequence[str] = (), off_policy: Sequence[str] = (),
+                     **options: Any) -> TrainConfig:
+        """A training run from this recipe: the user's ``env`` / ``ppo`` / ``off_policy`` overrides on
+        top, the budget in iterations or samples (default: the paper's), ``options`` the other
+        TrainConfig fields."""
         ppo_config = apply_overrides(self.ppo_config(), ppo)
         return TrainConfig(tasks=tasks, iterations=budget_iterations(iterations, samples, ppo_config.samples_per_iteration),
-                           recipe=self.name, env=apply_overrides(self.env_config(), env), ppo=ppo_config, **options)
+                           recipe=self.name, algorithm=self.algorithm, env=apply_overrides(self.env_config(), env),
+                           ppo=ppo_config, off_policy=apply_overrides(self.off_policy_config(), off_policy), **options)
 
 
 # Levers shared by the candidate recipes (docs/learning.md, "Levers"): a start that stays still
@@ -72,6 +80,13 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
            env=_SHAPED, ppo=_ANNEALED),
     Recipe("annealed-late", "'annealed' with the decay starting at 0.5M samples (0.2 until then, 0.05 from 1.5M)",
            env=_SHAPED, ppo=_ANNEALED_LATE),
+    Recipe("sac-shaped", "SAC (0.25 updates per sample, learned entropy) on 'shaped''s reward, start and initial "
+                         "states: the off-policy learner the MyoHand literature solves tasks with in 1-3M samples",
+           env=_SHAPED, algorithm="sac"),
+    Recipe("tqc-shaped", "'sac-shaped' with TQC's truncated quantile critics (sb3-contrib)", env=_SHAPED, algorithm="tqc"),
+    Recipe("crossq-shaped", "'sac-shaped' with CrossQ (sb3-contrib: batch-normalised critics without a target "
+                            "network, a 1024-1024 critic, learning rate 1e-3)", env=_SHAPED, algorithm="crossq",
+           off_policy=("critic_layers=1024,1024", "learning_rate=1e-3")),
     Recipe("annealed-on-success", "'shaped-harder' until an evaluation's stochastic S reaches 0.8, then the "
                                   "exploration std annealed from 0.2 to 0.05 over 0.5M samples",
            env=_SHAPED, ppo=_ANNEALED_ON_SUCCESS),

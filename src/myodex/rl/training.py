@@ -1,16 +1,19 @@
-"""PPO training (stable-baselines3) of single-task experts and the multi-task MyoDex agent.
+"""Training (stable-baselines3 PPO, SAC; sb3-contrib TQC, CrossQ) of single-task experts and the multi-task MyoDex agent.
 
-One "iteration" is one PPO rollout of ``samples_per_iteration`` (4096) samples plus its update, so
-budgets read like the paper's. A multi-task run binds each environment of the batch to one task
+One "iteration" is ``samples_per_iteration`` (4096) samples: for PPO one rollout plus its update, so
+budgets read like the paper's; the off-policy learners (SAC, TQC, CrossQ: ``myodex.rl.algorithms``)
+update as they go and are evaluated and checkpointed on the same grid, their replay buffer saved
+beside each checkpoint. A multi-task run binds each environment of the batch to one task
 (balanced), so every iteration gathers experience from all tasks; metrics are kept per task.
 
-The loop is ``PPO.learn`` in chunks that end where something must happen: an evaluation (rows in
+The loop is ``model.learn`` in chunks that end where something must happen: an evaluation (rows in
 metrics.csv), a checkpoint, or the end of the budget. Running the same command again resumes from
 the latest checkpoint (see myodex.rl.run_dir for the crash-safety rules).
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 import dataclasses
@@ -21,13 +24,13 @@ from typing import Any
 
 import numpy as np
 import torch
-from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecNormalize
 
 from myodex.env.backend import default_thread_count
 from myodex.env.vec_env import MyoDexVecEnv, assign_tasks
+from myodex.rl.algorithms import build_model, is_off_policy
 from myodex.rl.checkpoint import ObservationStats, read_checkpoint, save_checkpoint
 from myodex.rl.config import PPOConfig, TrainConfig, log_std_ceiling, log_std_decay_start
 from myodex.rl.evaluation import EVAL_SEED_OFFSET, MODES, evaluate
@@ -35,36 +38,12 @@ from myodex.rl.policy import TrainedPolicy
 from myodex.rl.run_dir import RunDirectory, under_root
 from myodex.tasks import resolve_tasks
 
-_ACTIVATION = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU}
-
-
 @dataclass
 class TrainResult:
     run_dir: Path
     iteration: int
     wall_time_s: float
     final_metrics: list[dict[str, Any]]
-
-
-def build_model(env, config: TrainConfig) -> PPO:
-    """The paper's PPO. SB3 initialises the action-mean bias at 0 and action 0 is the pre-grasp
-    shoulder target (held by the default ``arm_dynamics="compensated"``; the shipped arm sags), so the
-    initial mean action holds the arm at the pre-grasp (TCDM's ``warm_start_mean``). The muscles at
-    action 0 are at excitation 0.076 under the paper's sigmoid map, which folds the hand within 0.2 s;
-    ``muscle_action="hold"`` makes action 0 the activations that hold the pre-grasp."""
-    ppo = config.ppo
-    return PPO(
-        "MlpPolicy", env,
-        learning_rate=ppo.learning_rate, n_steps=config.n_steps, batch_size=ppo.batch_size,
-        n_epochs=ppo.n_epochs, gamma=ppo.gamma, gae_lambda=ppo.gae_lambda, clip_range=ppo.clip_range,
-        ent_coef=ppo.ent_coef, vf_coef=ppo.vf_coef, max_grad_norm=ppo.max_grad_norm,
-        policy_kwargs={
-            "net_arch": {"pi": list(ppo.policy_layers), "vf": list(ppo.value_layers)},
-            "activation_fn": _ACTIVATION[ppo.activation],
-            "log_std_init": ppo.log_std_init,
-        },
-        seed=config.seed, device="cpu", verbose=0,
-    )
 
 
 def make_training_env(config: TrainConfig) -> VecNormalize:
@@ -84,7 +63,8 @@ def restore_observation_stats(env: VecNormalize, stats: ObservationStats) -> Non
 
 
 class _TrainingMonitor(BaseCallback):
-    """The exploration schedule, per-task metrics of the training episodes to TensorBoard, and the progress bar."""
+    """The exploration schedule, the replay-buffer refill, per-task metrics of the training episodes
+    to TensorBoard, and the progress bar (in iterations; an off-policy rollout is one batched step)."""
 
     def __init__(self, bar, ppo: PPOConfig):
         super().__init__()
@@ -92,6 +72,8 @@ class _TrainingMonitor(BaseCallback):
         self.episodes: dict[str, list[dict[str, Any]]] = defaultdict(list)
         self.eval_success: float | None = None
         self.decay_start: int | None = None  # set by train() from the run's evaluations
+        self.refill_until: int | None = None  # off-policy resume without its buffer: no updates before
+        self._gradient_steps = 0
 
     def _on_rollout_start(self) -> None:
         """Apply the exploration schedule before the rollout, so its log-probabilities are the capped policy's."""
@@ -100,7 +82,16 @@ class _TrainingMonitor(BaseCallback):
             with torch.no_grad():
                 self.model.policy.log_std.clamp_(max=ceiling)
 
+    def _on_training_start(self) -> None:
+        refilling = self.refill_until is not None and self.model.num_timesteps < self.refill_until
+        if refilling and self.model.gradient_steps:  # (a later chunk of the same refill finds them off already)
+            self._gradient_steps, self.model.gradient_steps = self.model.gradient_steps, 0
+
     def _on_step(self) -> bool:
+        if self.refill_until is not None and self.model.num_timesteps >= self.refill_until:
+            if self.model.gradient_steps == 0:  # refilled with the current policy: updates resume
+                self.model.gradient_steps = self._gradient_steps
+            self.refill_until = None
         for info in self.locals["infos"]:
             metrics = info.get("episode_metrics")
             if metrics is not None:
@@ -115,7 +106,7 @@ class _TrainingMonitor(BaseCallback):
         if everything:
             self.logger.record("train/success", float(np.mean([m["success"] for m in everything])))
             self.logger.record("train/physics_failure_rate", float(np.mean([m["physics_failure"] for m in everything])))
-        if self.bar is not None:
+        if self.bar is not None and self.model.num_timesteps // self.samples_per_iteration > self.bar.n:
             rate = self.bar.format_dict.get("rate")
             postfix = {"samples/s": f"{rate * self.samples_per_iteration:.0f}" if rate else "-"}
             if everything:
@@ -123,11 +114,11 @@ class _TrainingMonitor(BaseCallback):
             if self.eval_success is not None:
                 postfix["eval S"] = f"{self.eval_success:.3f}"
             self.bar.set_postfix(postfix, refresh=False)
-            self.bar.update(1)
+            self.bar.update(self.model.num_timesteps // self.samples_per_iteration - self.bar.n)
         self.episodes.clear()
 
 
-def initialise_from_prior(model: PPO, env: VecNormalize, config: TrainConfig, run_root: Path) -> None:
+def initialise_from_prior(model, env: VecNormalize, config: TrainConfig, run_root: Path) -> None:
     """Fine-tuning: policy, value function and observation statistics from the prior checkpoint
     (the optimizer starts fresh, as for any new PPO run). A relative ``init_from`` is relative to
     the run root, the run directory's parent."""
@@ -138,6 +129,8 @@ def initialise_from_prior(model: PPO, env: VecNormalize, config: TrainConfig, ru
         raise ValueError(f"{prior.path}: its network does not fit this run's ({error})") from None
     restore_observation_stats(env, prior.stats)
     if config.reset_log_std:
+        if is_off_policy(config.algorithm):
+            raise ValueError(f"reset_log_std is PPO's; {config.algorithm} learns its entropy")
         with torch.no_grad():
             model.policy.log_std.fill_(config.ppo.log_std_init)
 
@@ -153,10 +146,11 @@ class _Session:
     config: TrainConfig
     run: RunDirectory
     env: VecNormalize
-    model: PPO
+    model: Any  # an SB3 algorithm (myodex.rl.algorithms)
     iteration: int
     wall_before: float  # training seconds of earlier processes on this run
     resumed: bool
+    refill_until: int | None = None  # off-policy: samples before which the replay buffer refills (no updates)
     started: float = dataclasses.field(default_factory=time.perf_counter)
 
     def wall(self) -> float:
@@ -173,6 +167,8 @@ def _resume_or_build(config: TrainConfig, run: RunDirectory) -> _Session:
         restore_observation_stats(env, stats)
         model.set_random_seed(config.seed + int(header["iteration"]))
         session = _Session(config, run, env, model, int(header["iteration"]), float(header["wall_time_s"]), True)
+        if is_off_policy(config.algorithm):
+            _restore_replay_buffer(session)
     else:
         model = build_model(env, config)
         if config.init_from:
@@ -209,7 +205,7 @@ def _next_event(config: TrainConfig, iteration: int) -> int:
 
 def _evaluate(session: _Session, tasks) -> list[dict[str, Any]]:
     """The paper's evaluation of the current policy, appended to metrics.csv and TensorBoard."""
-    config, model, spi = session.config, session.model, session.config.ppo.samples_per_iteration
+    config, model, spi = session.config, session.model, session.config.samples_per_iteration
     policy = TrainedPolicy(model, observation_stats(session.env), {"config": config.to_dict()})
     rows = evaluate(policy, tasks, episodes=config.eval_episodes, seed=config.seed + EVAL_SEED_OFFSET,
                     env_config=config.env)
@@ -229,10 +225,41 @@ def _evaluate(session: _Session, tasks) -> list[dict[str, Any]]:
 
 def _checkpoint(session: _Session) -> None:
     config, iteration = session.config, session.iteration
-    header = {"iteration": iteration, "samples": iteration * config.ppo.samples_per_iteration,
+    header = {"iteration": iteration, "samples": iteration * config.samples_per_iteration,
               "wall_time_s": round(session.wall(), 2), "config": config.to_dict()}
     save_checkpoint(session.run.checkpoint_path(iteration), session.model, observation_stats(session.env), header)
+    if is_off_policy(config.algorithm) and config.off_policy.save_replay_buffer:
+        _save_replay_buffer(session)
     session.run.mark_latest(iteration, config.keep_checkpoints, config.checkpoint_at)
+
+
+def _replay_buffer_path(run: RunDirectory, iteration: int) -> Path:
+    return run.path / f"replay_buffer_iter_{iteration}.pkl"
+
+
+def _save_replay_buffer(session: _Session) -> None:
+    """The buffer beside the checkpoint of the same iteration (written then renamed; older ones removed).
+    It is large (transitions x observation size): never commit it."""
+    path = _replay_buffer_path(session.run, session.iteration)
+    partial = path.with_name(f"{path.stem}.partial.pkl")
+    session.model.save_replay_buffer(partial)
+    os.replace(partial, path)
+    for old in session.run.path.glob("replay_buffer_iter_*.pkl"):
+        if old != path:
+            old.unlink()
+
+
+def _restore_replay_buffer(session: _Session) -> None:
+    """The buffer saved with the resumed checkpoint; without one (deleted, or another machine), the
+    run refills it: the current policy collects ``learning_starts`` samples before updates resume."""
+    path = _replay_buffer_path(session.run, session.iteration)
+    if path.is_file():
+        session.model.load_replay_buffer(path)
+        return
+    session.refill_until = session.model.num_timesteps + session.config.off_policy.learning_starts
+    print(f"{session.run.path}: no replay buffer for iteration {session.iteration} ({path.name}); refilling it "
+          f"with the current policy for {session.config.off_policy.learning_starts:,} samples before updates resume",
+          file=sys.stderr)
 
 
 def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> TrainResult:
@@ -245,7 +272,7 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
     torch.set_num_threads(max(1, config.env.num_threads or default_thread_count()))
     tasks = resolve_tasks(config.tasks)
     session = _resume_or_build(config, run)
-    spi = config.ppo.samples_per_iteration
+    spi = config.samples_per_iteration
     bar = None
     if progress:
         from tqdm import tqdm
@@ -253,6 +280,7 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
         bar = tqdm(total=config.iterations, initial=min(session.iteration, config.iterations), unit="it",
                    desc=f"train {config.tasks}", file=sys.stderr, dynamic_ncols=True)
     monitor = _TrainingMonitor(bar, config.ppo)
+    monitor.refill_until = session.refill_until
     final_rows: list[dict[str, Any]] = []
     if not session.resumed and config.eval_every > 0:
         final_rows = _evaluate(session, tasks)
@@ -286,7 +314,7 @@ class TrainingDiverged(ValueError):
     """The policy or value network became non-finite; the run keeps its last good checkpoint."""
 
 
-def _check_finite(model: PPO, iteration: int, run: RunDirectory) -> None:
+def _check_finite(model, iteration: int, run: RunDirectory) -> None:
     """Stop before a diverged network is evaluated or saved (PPO's loss is non-finite once it is)."""
     bad = [name for name, p in model.policy.named_parameters() if not torch.isfinite(p).all()]
     if bad:
