@@ -250,8 +250,13 @@ def test_deterministic_episodes_repeat_exactly_so_they_run_once(trained_run):
     tasks = resolve_tasks("mouse-lift")
     rows = evaluate(policy, tasks, episodes=3, seed=1)
     assert [(r["mode"], r["episodes"]) for r in rows] == [("deterministic", 1), ("stochastic", 3), ("expected", 1)]
-    noisy = EnvConfig(init_qpos_noise=0.01)
-    rows = evaluate(policy, tasks, episodes=3, seed=1, env_config=noisy, modes=("deterministic",))
+    # a policy trained with start-posture noise is still evaluated from the exact pre-grasp (the paper's protocol) ...
+    start_noise = EnvConfig(init_qpos_noise=0.01)
+    rows = evaluate(policy, tasks, episodes=3, seed=1, env_config=start_noise, modes=("deterministic",))
+    assert rows[0]["episodes"] == 1
+    assert rows[0]["success"] == evaluate(policy, tasks, episodes=1, seed=1, modes=("deterministic",))[0]["success"]
+    # ... while observation noise makes every episode different
+    rows = evaluate(policy, tasks, episodes=3, seed=1, modes=("deterministic",), object_position_noise_mm=2.0)
     assert rows[0]["episodes"] == 3
 
 

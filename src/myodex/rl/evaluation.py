@@ -46,9 +46,11 @@ def evaluate(
     if episodes < 1:
         raise ValueError("episodes must be >= 1")
     config = env_config or policy.train_config.env
-    # Always the paper's protocol: from t = 0 at the pre-grasp (no reference-state initialisation).
-    config = dataclasses.replace(config, object_position_noise=object_position_noise_mm / 1000.0, reference_init=0.0)
-    noiseless = config.init_qpos_noise == 0 and config.object_position_noise == 0
+    # Always the paper's protocol: from t = 0 exactly at the pre-grasp (no reference-state initialisation,
+    # no start-posture noise, whatever the policy trained with).
+    config = dataclasses.replace(config, object_position_noise=object_position_noise_mm / 1000.0, reference_init=0.0,
+                                 init_qpos_noise=0.0)
+    noiseless = config.object_position_noise == 0
     repeats = {mode: 1 if mode != "stochastic" and noiseless else episodes for mode in modes}
     slots = [(mode, task) for mode in modes for task in tasks for _ in range(repeats[mode])]
     batch = TrackingBatch([task for _, task in slots], config, seed=seed)

@@ -80,7 +80,7 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
            env=_SHAPED, ppo=_ANNEALED),
     Recipe("annealed-late", "'annealed' with the decay starting at 0.5M samples (0.2 until then, 0.05 from 1.5M)",
            env=_SHAPED, ppo=_ANNEALED_LATE),
-    Recipe("sac-shaped", "SAC (0.25 updates per sample, learned entropy) on 'shaped''s reward, start and initial "
+    Recipe("sac-shaped", "SAC (0.25 updates per sample, learned entropy) on the 'shaped' reward, start and initial "
                          "states: the off-policy learner the MyoHand literature solves tasks with in 1-3M samples",
            env=_SHAPED, algorithm="sac"),
     Recipe("tqc-shaped", "'sac-shaped' with TQC's truncated quantile critics (sb3-contrib)", env=_SHAPED, algorithm="tqc"),
