@@ -298,6 +298,24 @@ def test_repaired_pregrasp_and_muscle_hold_keep_the_start_still():
     assert moved["shipped"][0].max() > 0.5
 
 
+def test_hand_only_repair_keeps_arm_and_object_and_differs_from_the_default():
+    """pregrasp="repaired-hand" (the first repair): only wrist and fingers move, only out of the object."""
+    from myodex.env.muscle_hold import repaired_pregrasp, shipped_pregrasp
+    from myodex.physics import PhysicsConfig
+
+    physics = PhysicsConfig()
+    shipped = shipped_pregrasp("duck-lift", 35)
+    hand_only = repaired_pregrasp("duck-lift", physics, "repaired-hand")
+    default = repaired_pregrasp("duck-lift", physics)
+    np.testing.assert_array_equal(hand_only[:6], shipped[:6])  # the arm as shipped
+    np.testing.assert_array_equal(hand_only[29:], shipped[29:])  # the object as shipped
+    assert 0.04 < np.abs(hand_only[6:29] - default[6:29]).max() < 0.06  # the wrist: 0.054 rad from the default
+    batch = TrackingBatch([get_task("duck-lift")], EnvConfig(pregrasp="repaired-hand", muscle_action="hold", num_threads=1))
+    np.testing.assert_array_equal(batch.backend.qpos[0, :35], hand_only)
+    with pytest.raises(ValueError, match="'repaired', 'repaired-hand' or 'shipped'"):
+        EnvConfig(pregrasp="hand")
+
+
 def test_hold_action_map():
     batch = TrackingBatch([get_task("duck-lift")], EnvConfig(muscle_action="hold"))
     hold = batch._hold_excitation[0]

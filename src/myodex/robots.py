@@ -89,8 +89,8 @@ class MyoHand(Robot):
     def pregrasp(self, task_name: str, config) -> np.ndarray:
         from myodex.env.muscle_hold import repaired_pregrasp, shipped_pregrasp
 
-        if config.pregrasp == "repaired":
-            return repaired_pregrasp(task_name, config.physics)
+        if config.pregrasp != "shipped":
+            return repaired_pregrasp(task_name, config.physics, config.pregrasp)
         return shipped_pregrasp(task_name, self.robot_dofs + 6)
 
 

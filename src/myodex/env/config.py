@@ -50,7 +50,9 @@ class EnvConfig:
     arm_action_scale: float = 1.0  # shoulder target = pre-grasp + a * arm_action_scale * half the joint range
     observe_activations: bool = False  # append the 39 muscle activations to the observation (myosuite does)
     reset: Literal["pregrasp", "approach"] = "pregrasp"  # approach: planned free-space reach first
-    pregrasp: Literal["repaired", "shipped"] = "repaired"  # repaired: inside joint ranges, out of object and table
+    # repaired: inside joint ranges, out of object and table; repaired-hand: the first repair (wrist and
+    # fingers only, out of the object only); shipped: as the reference file gives it
+    pregrasp: Literal["repaired", "repaired-hand", "shipped"] = "repaired"
     approach_steps: int = 25  # 20 ms steps of the planned approach (reset="approach")
     approach_lift: float = 0.05  # m the rest posture's shoulder is raised above the pre-grasp
     init_qpos_noise: float = 0.0  # uniform noise (rad or m) on the hand joints at reset, seeded
@@ -71,8 +73,8 @@ class EnvConfig:
             self._check_position_controlled()
         if self.muscle_action not in ("sigmoid", "affine", "hold"):
             raise ValueError(f"muscle_action must be 'sigmoid', 'affine' or 'hold', got {self.muscle_action!r}")
-        if self.pregrasp not in ("shipped", "repaired"):
-            raise ValueError(f"pregrasp must be 'shipped' or 'repaired', got {self.pregrasp!r}")
+        if self.pregrasp not in ("shipped", "repaired", "repaired-hand"):
+            raise ValueError(f"pregrasp must be 'repaired', 'repaired-hand' or 'shipped', got {self.pregrasp!r}")
         if self.reset not in ("pregrasp", "approach"):
             raise ValueError(f"reset must be 'pregrasp' or 'approach', got {self.reset!r}")
         if not 0 < self.arm_action_scale <= 1:

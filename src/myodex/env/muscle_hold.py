@@ -59,13 +59,13 @@ def hold_activations(model: mujoco.MjModel, qpos: np.ndarray, hand_dofs: slice) 
 
 
 @functools.cache
-def task_hold_activations(task_name: str, physics, repaired: bool) -> np.ndarray:
-    """Hold activations of a task's pre-grasp (shipped or repaired), once per task and physics."""
+def task_hold_activations(task_name: str, physics, pregrasp: str) -> np.ndarray:
+    """Hold activations of a task's pre-grasp (``EnvConfig.pregrasp``), once per task and physics."""
     from myodex import physics as scene
     from myodex.tasks import get_task
 
     model = scene.load_model(get_task(task_name).object, physics)
-    qpos = repaired_pregrasp(task_name, physics) if repaired else shipped_pregrasp(task_name, model.nq)
+    qpos = shipped_pregrasp(task_name, model.nq) if pregrasp == "shipped" else repaired_pregrasp(task_name, physics, pregrasp)
     return hold_activations(model, qpos, slice(NUM_ARM, HAND_DOF))
 
 
@@ -82,14 +82,18 @@ def shipped_pregrasp(task_name: str, nq: int) -> np.ndarray:
 
 
 @functools.cache
-def repaired_pregrasp(task_name: str, physics) -> np.ndarray:
-    """The task's pre-grasp qpos (hand and object) after ``repair_posture``, once per task and physics."""
+def repaired_pregrasp(task_name: str, physics, mode: str = "repaired") -> np.ndarray:
+    """The task's pre-grasp qpos (hand and object) after ``repair_posture``, once per task and physics.
+    ``mode="repaired-hand"``: the first repair (wrist and fingers only, out of the object only), kept
+    because the start posture decides whether exploration finds a lift (docs/learning.md)."""
     from myodex import physics as scene
     from myodex.tasks import get_task
 
     task = get_task(task_name)
     model = scene.load_model(task.object, physics)
-    return repair_posture(model, shipped_pregrasp(task_name, model.nq), slice(0, HAND_DOF), model.body(task.object).id)
+    hand_only = mode == "repaired-hand"
+    return repair_posture(model, shipped_pregrasp(task_name, model.nq), slice(NUM_ARM if hand_only else 0, HAND_DOF),
+                          model.body(task.object).id, object_only=hand_only)
 
 
 PENETRATION_TOLERANCE = 0.001  # m of hand-object penetration a repaired pre-grasp may keep
@@ -98,7 +102,7 @@ MAX_REPAIR_STEP = 0.05  # rad
 
 
 def repair_posture(model: mujoco.MjModel, qpos: np.ndarray, dofs: slice, object_body: int,
-                   iterations: int = 200, step: float = 0.5) -> np.ndarray:
+                   iterations: int = 200, step: float = 0.5, object_only: bool = False) -> np.ndarray:
     """The nearby start with the object out of the table and the arm and hand inside their joint
     ranges and out of the object and the table.
 
@@ -107,7 +111,8 @@ def repair_posture(model: mujoco.MjModel, qpos: np.ndarray, dofs: slice, object_
     3 cm, the glass 3.7 cm); each kicks at the first step. The object is raised by its deepest table
     penetration; the ``dofs`` (arm and hand) are clipped into their ranges and moved along the contact
     Jacobians (damped least squares) until no contact of the hand with anything else is deeper than
-    ``PENETRATION_TOLERANCE``.
+    ``PENETRATION_TOLERANCE``. ``object_only``: only contacts with the object count and the object
+    stays where it is (the first version of this repair).
     """
     data = mujoco.MjData(model)
     q = qpos.copy()
@@ -126,7 +131,7 @@ def repair_posture(model: mujoco.MjModel, qpos: np.ndarray, dofs: slice, object_
 
     table_depth = [-c.dist for c, b1, b2 in contacts()
                    if object_body in (b1, b2) and hand_root not in (model.body_rootid[b1], model.body_rootid[b2])]
-    q[object_z] += max(table_depth, default=0.0)
+    q[object_z] += 0.0 if object_only else max(table_depth, default=0.0)
     jacobian = np.zeros((3, model.nv))
     for _ in range(iterations):
         rows, depths = [], []
@@ -134,6 +139,8 @@ def repair_posture(model: mujoco.MjModel, qpos: np.ndarray, dofs: slice, object_
             hand_first = model.body_rootid[first] == hand_root
             if hand_first == (model.body_rootid[second] == hand_root):
                 continue  # not a hand-versus-world contact
+            if object_only and object_body not in (first, second):
+                continue
             hand = first if hand_first else second
             mujoco.mj_jac(model, data, jacobian, None, contact.pos, hand)
             away = -contact.frame[:3] if hand_first else contact.frame[:3]  # from the other body to the hand

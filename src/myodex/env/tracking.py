@@ -69,8 +69,7 @@ class TrackingBatch:
         self._setup_model_constants(models)
         self._setup_references()
         if self.config.muscle_action == "hold":
-            repaired = self.config.pregrasp == "repaired"
-            hold = {t.name: task_hold_activations(t.name, self.config.physics, repaired) for t in self.unique_tasks}
+            hold = {t.name: task_hold_activations(t.name, self.config.physics, self.config.pregrasp) for t in self.unique_tasks}
             self._hold_excitation = np.array([hold[t.name] for t in self.env_tasks])
         self.reseed(seed)
         self.step_count = np.zeros(self.num_envs, dtype=int)
