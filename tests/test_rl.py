@@ -577,3 +577,29 @@ def test_off_policy_rejects_ppo_only_options():
         _tiny(algorithm="ddpg")
     config = get_recipe("sac-shaped").train_config("duck-lift", samples=100_000, off_policy=("gradient_steps=4",))
     assert config.algorithm == "sac" and config.off_policy.gradient_steps == 4 and config.env.reference_init == 0.5
+
+
+def test_a_run_stored_by_an_older_myodex_resumes(trained_run, tmp_path):
+    """Fields added to the job and config types since a run started (robot, algorithm, off_policy ...)
+    take their defaults: the stored run.json and config.json still describe the same job."""
+    import shutil
+
+    from myodex.experiments.jobs import TrainJob, read_job, store_job
+
+    run = tmp_path / "old"
+    shutil.copytree(trained_run, run)
+    store_job(run, TrainJob(_tiny()))
+    stored = json.loads((run / "run.json").read_text())
+    for key in ("algorithm", "off_policy"):
+        del stored["job"]["config"][key]
+    del stored["job"]["config"]["env"]["robot"]
+    (run / "run.json").write_text(json.dumps(stored))
+    config = json.loads((run / "config.json").read_text())
+    del config["algorithm"], config["off_policy"]
+    (run / "config.json").write_text(json.dumps(config))
+    job = read_job(run)
+    store_job(run, dataclasses.replace(job, config=dataclasses.replace(job.config, iterations=3)))  # no mismatch
+    result = train(read_job(run).config, run, progress=False)
+    assert result.iteration == 3
+    with pytest.raises(ConfigMismatchError, match="seed: run has 0, now 4"):
+        store_job(run, TrainJob(_tiny(seed=4)))

@@ -250,6 +250,8 @@ def store_job(run_dir: str | Path, job: Job) -> None:
         stored = json.loads(path.read_text())
         if stored.get("kind") != job.kind:
             raise ConfigMismatchError(f"{run_dir} is a {stored.get('kind')} run, not a {job.kind} run")
+        # read through today's job types: fields added since the run started take their defaults
+        stored = json.loads(json.dumps(job_to_dict(job_from_dict(stored))))
         differing = [k for k in config_differences(stored["job"], current["job"]) if k not in _RESUMABLE_JOB_KEYS]
         if differing:
             raise ConfigMismatchError(f"{run_dir} was started as a different {job.kind} job "
