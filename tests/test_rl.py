@@ -538,6 +538,8 @@ def test_off_policy_runs_resume_with_their_replay_buffer(tmp_path, algorithm):
 
 
 def test_off_policy_resume_without_its_buffer_refills_before_updating(tmp_path, capsys):
+    import torch
+
     from myodex.overrides import apply_overrides
     from myodex.rl.config import OffPolicyConfig
     from myodex.rl.training import _resume_or_build, _TrainingMonitor
@@ -550,22 +552,15 @@ def test_off_policy_resume_without_its_buffer_refills_before_updating(tmp_path, 
     session = _resume_or_build(dataclasses.replace(config, iterations=2), RunDirectory(tmp_path))
     assert "refilling it with the current policy for 64 samples" in capsys.readouterr().err
     assert session.refill_until == 64 + 64
-    monitor = _TrainingMonitor(None, config.ppo)
-    monitor.refill_until = session.refill_until
+    monitor = _TrainingMonitor(None, config, session.refill_until)
     session.model.learn(total_timesteps=60, reset_num_timesteps=False, callback=monitor, progress_bar=False)
     after = session.model.policy.state_dict()
-    assert all(torch_equal(weights[k], after[k]) for k in weights)  # no update while refilling
+    assert all(torch.equal(weights[k], after[k]) for k in weights)  # no update while refilling
     assert session.model.replay_buffer.size() * 4 == 60 and session.model.gradient_steps == 0
     session.model.learn(total_timesteps=4, reset_num_timesteps=False, callback=monitor, progress_bar=False)
     after = session.model.policy.state_dict()
     assert session.model.gradient_steps == 1 and monitor.refill_until is None  # refilled: updates are back on
-    assert not all(torch_equal(weights[k], after[k]) for k in weights)
-
-
-def torch_equal(a, b) -> bool:
-    import torch
-
-    return bool(torch.equal(a, b))
+    assert not all(torch.equal(weights[k], after[k]) for k in weights)
 
 
 def test_off_policy_rejects_ppo_only_options():

@@ -87,11 +87,9 @@ class MyoHand(Robot):
         physics.fix_myohand_shoulder(spec)
 
     def pregrasp(self, task_name: str, config) -> np.ndarray:
-        from myodex.env.muscle_hold import repaired_pregrasp, shipped_pregrasp
+        from myodex.env.muscle_hold import start_pregrasp
 
-        if config.pregrasp != "shipped":
-            return repaired_pregrasp(task_name, config.physics, config.pregrasp)
-        return shipped_pregrasp(task_name, self.robot_dofs + 6)
+        return start_pregrasp(task_name, config.physics, config.pregrasp)
 
 
 # ----------------------------------------------------------------------------------------- Adroit

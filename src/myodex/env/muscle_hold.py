@@ -65,8 +65,14 @@ def task_hold_activations(task_name: str, physics, pregrasp: str) -> np.ndarray:
     from myodex.tasks import get_task
 
     model = scene.load_model(get_task(task_name).object, physics)
-    qpos = shipped_pregrasp(task_name, model.nq) if pregrasp == "shipped" else repaired_pregrasp(task_name, physics, pregrasp)
-    return hold_activations(model, qpos, slice(NUM_ARM, HAND_DOF))
+    return hold_activations(model, start_pregrasp(task_name, physics, pregrasp), slice(NUM_ARM, HAND_DOF))
+
+
+def start_pregrasp(task_name: str, physics, pregrasp: str) -> np.ndarray:
+    """The MyoHand start qpos (hand and object) for ``EnvConfig.pregrasp``: shipped or one of the repairs."""
+    if pregrasp == "shipped":
+        return shipped_pregrasp(task_name, HAND_DOF + 6)
+    return repaired_pregrasp(task_name, physics, pregrasp)
 
 
 def shipped_pregrasp(task_name: str, nq: int) -> np.ndarray:

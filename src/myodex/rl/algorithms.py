@@ -72,10 +72,10 @@ def build_model(env, config: TrainConfig):
     )
 
 
-def action_distribution(model, observation: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and standard deviation of the policy's Gaussian before clipping or squashing."""
+def action_distribution(name: str, model, observation: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and standard deviation of algorithm ``name``'s policy Gaussian before clipping or squashing."""
     with torch.no_grad():
-        if hasattr(model.policy, "actor"):  # SAC, TQC, CrossQ
+        if is_off_policy(name):
             model.policy.set_training_mode(False)
             mean, log_std, _ = model.policy.actor.get_action_dist_params(observation)
             return mean.numpy(), torch.exp(log_std).numpy()

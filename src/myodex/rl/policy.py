@@ -46,12 +46,17 @@ class TrainedPolicy:
             raise ValueError(f"{self.path}: the policy observes {width} floats, this observation has "
                              f"{np.shape(observation)[-1]}: make the env with the policy's settings "
                              "(policy.train_config.env; e.g. observe_activations, target_lookahead, robot)")
-        return action_distribution(self.model, torch.as_tensor(self.stats.normalize(observation)))
+        return action_distribution(self.algorithm, self.model, torch.as_tensor(self.stats.normalize(observation)))
+
+    @property
+    def algorithm(self) -> str:
+        """The algorithm that trained it (checkpoints before off-policy learners: PPO)."""
+        return self.header.get("config", {}).get("algorithm", "ppo")
 
     @property
     def squash(self) -> Callable[[np.ndarray], np.ndarray]:
         """Maps the Gaussian's samples into the action box: clip (PPO) or tanh (SAC, TQC, CrossQ)."""
-        return squash(self.header.get("config", {}).get("algorithm", "ppo"))
+        return squash(self.algorithm)
 
     def act(self, observation: np.ndarray, deterministic: bool | np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Actions for a batch; ``deterministic`` may be one flag or one per row."""

@@ -32,7 +32,7 @@ from myodex.env.backend import default_thread_count
 from myodex.env.vec_env import MyoDexVecEnv, assign_tasks
 from myodex.rl.algorithms import build_model, is_off_policy
 from myodex.rl.checkpoint import ObservationStats, read_checkpoint, save_checkpoint
-from myodex.rl.config import PPOConfig, TrainConfig, log_std_ceiling, log_std_decay_start
+from myodex.rl.config import TrainConfig, log_std_ceiling, log_std_decay_start
 from myodex.rl.evaluation import EVAL_SEED_OFFSET, MODES, evaluate
 from myodex.rl.policy import TrainedPolicy
 from myodex.rl.run_dir import RunDirectory, under_root
@@ -66,14 +66,13 @@ class _TrainingMonitor(BaseCallback):
     """The exploration schedule, the replay-buffer refill, per-task metrics of the training episodes
     to TensorBoard, and the progress bar (in iterations; an off-policy rollout is one batched step)."""
 
-    def __init__(self, bar, ppo: PPOConfig):
+    def __init__(self, bar, config: TrainConfig, refill_until: int | None = None):
         super().__init__()
-        self.bar, self.ppo, self.samples_per_iteration = bar, ppo, ppo.samples_per_iteration
+        self.bar, self.config, self.ppo, self.samples_per_iteration = bar, config, config.ppo, config.samples_per_iteration
         self.episodes: dict[str, list[dict[str, Any]]] = defaultdict(list)
         self.eval_success: float | None = None
         self.decay_start: int | None = None  # set by train() from the run's evaluations
-        self.refill_until: int | None = None  # off-policy resume without its buffer: no updates before
-        self._gradient_steps = 0
+        self.refill_until = refill_until  # off-policy resume without its buffer: no updates before
 
     def _on_rollout_start(self) -> None:
         """Apply the exploration schedule before the rollout, so its log-probabilities are the capped policy's."""
@@ -83,14 +82,12 @@ class _TrainingMonitor(BaseCallback):
                 self.model.policy.log_std.clamp_(max=ceiling)
 
     def _on_training_start(self) -> None:
-        refilling = self.refill_until is not None and self.model.num_timesteps < self.refill_until
-        if refilling and self.model.gradient_steps:  # (a later chunk of the same refill finds them off already)
-            self._gradient_steps, self.model.gradient_steps = self.model.gradient_steps, 0
+        if self.refill_until is not None:
+            self.model.gradient_steps = 0
 
     def _on_step(self) -> bool:
         if self.refill_until is not None and self.model.num_timesteps >= self.refill_until:
-            if self.model.gradient_steps == 0:  # refilled with the current policy: updates resume
-                self.model.gradient_steps = self._gradient_steps
+            self.model.gradient_steps = self.config.off_policy.gradient_steps  # refilled: updates resume
             self.refill_until = None
         for info in self.locals["infos"]:
             metrics = info.get("episode_metrics")
@@ -188,10 +185,13 @@ def _stochastic_success(rows: list[dict[str, Any]]) -> list[tuple[int, float]]:
     return [(samples, float(np.mean(s))) for samples, s in sorted(by_samples.items())]
 
 
-def _decay_start(config: TrainConfig, run: RunDirectory, before: int | None, bar) -> int | None:
-    """Where the exploration decay starts, from the run's evaluations (so a resumed run finds the same)."""
+def _decay_start(config: TrainConfig, run: RunDirectory, found: int | None, bar) -> int | None:
+    """Where the exploration decay starts: once found it stays; until then it is looked for in the
+    run's evaluations (so a resumed run finds the same sample)."""
+    if found is not None:
+        return found
     start = log_std_decay_start(config.ppo, _stochastic_success(run.read_metrics()))
-    if start is not None and before is None and config.ppo.log_std_decay_success is not None and bar is not None:
+    if start is not None and config.ppo.log_std_decay_success is not None and bar is not None:
         bar.write(f"exploration decay starts at {start:,} samples (stochastic S reached "
                   f"{config.ppo.log_std_decay_success})")
     return start
@@ -279,8 +279,7 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
 
         bar = tqdm(total=config.iterations, initial=min(session.iteration, config.iterations), unit="it",
                    desc=f"train {config.tasks}", file=sys.stderr, dynamic_ncols=True)
-    monitor = _TrainingMonitor(bar, config.ppo)
-    monitor.refill_until = session.refill_until
+    monitor = _TrainingMonitor(bar, config, session.refill_until)
     final_rows: list[dict[str, Any]] = []
     if not session.resumed and config.eval_every > 0:
         final_rows = _evaluate(session, tasks)

@@ -8,7 +8,7 @@ from myodex.env.observation import HAND_DOF, NUM_ARM
 from myodex.tasks import get_task
 
 @functools.cache
-def old_repaired(task_name, physics):
+def old_repaired(task_name, physics, mode="repaired"):  # mode: today's signature, ignored
     task = get_task(task_name); model = scene.load_model(task.object, physics)
     return old.repair_posture(model, old.shipped_pregrasp(task_name, model.nq), slice(NUM_ARM, HAND_DOF), model.body(task.object).id)
 
