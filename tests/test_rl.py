@@ -574,6 +574,30 @@ def test_off_policy_rejects_ppo_only_options():
     assert config.algorithm == "sac" and config.off_policy.gradient_steps == 4 and config.env.reference_init == 0.5
 
 
+def test_sde_exploration_is_wired_into_ppo_and_its_checkpoints(tmp_path):
+    """gSDE: log_std_init is the log std of the noise weights on the policy features, so the action std
+    is about that times the feature norm (not exp(log_std_init)); the run resumes and evaluates like any."""
+    from myodex.rl.recipes import get_recipe
+
+    with pytest.raises(ValueError, match="exploration schedule is not available"):
+        PPOConfig(use_sde=True, final_log_std=-3.0)
+    with pytest.raises(ValueError, match="sde_sample_freq must be -1"):
+        PPOConfig(use_sde=True, sde_sample_freq=0)
+    with pytest.raises(ValueError, match="use_sde .* not for sac"):
+        _tiny(algorithm="sac", ppo=dataclasses.replace(TINY_PPO, use_sde=True))
+    ppo = dataclasses.replace(TINY_PPO, use_sde=True, sde_sample_freq=2, log_std_init=-3.5)
+    train(_tiny(iterations=1, eval_every=1, checkpoint_every=1, ppo=ppo), tmp_path, progress=False)
+    policy = TrainedPolicy.load(tmp_path / "checkpoints" / "iter_1.zip")
+    assert policy.model.use_sde and policy.model.sde_sample_freq == 2
+    assert tuple(policy.model.policy.log_std.shape) == (128, 45)  # per feature and action
+    batch = TrackingBatch([get_task("mouse-lift")] * 2, EnvConfig(), seed=0)
+    _, std = policy.distribution(batch.observe())
+    assert 0.08 < std.mean() < 0.5, std.mean()  # exp(-3.5) = 0.03 if the weights were the action std
+    train(_tiny(iterations=2, eval_every=1, checkpoint_every=1, ppo=ppo), tmp_path, progress=False)  # resumes
+    assert sorted({r["iteration"] for r in RunDirectory(tmp_path).read_metrics()}) == [0, 1, 2]
+    assert get_recipe("shaped-sde").ppo_config().use_sde
+
+
 def test_a_run_stored_by_an_older_myodex_resumes(trained_run, tmp_path):
     """Fields added to the job and config types since a run started (robot, algorithm, off_policy ...)
     take their defaults: the stored run.json and config.json still describe the same job."""

@@ -41,6 +41,13 @@ class PPOConfig:
     log_std_decay_start: int = 0
     log_std_decay_samples: int = 1_000_000
     log_std_decay_success: float | None = None
+    # Generalised state-dependent exploration (gSDE, Raffin et al. 2022; SB3 ``use_sde``): the noise is a
+    # linear map of the policy's last hidden features whose weights are redrawn every sde_sample_freq
+    # steps (-1: once per rollout), so it is correlated across muscles and held over time, as a sustained
+    # grip or lift needs (Lattice's argument for MyoHand). log_std_init is then the log std of those
+    # weights; the action std is that times the feature norm (docs/learning.md gives the measured value).
+    use_sde: bool = False
+    sde_sample_freq: int = 4
     max_grad_norm: float = 0.5  # SB3 default, kept by TCDM
     normalize_observations: bool = True  # myosuite agents/sb3_job_script.py: VecNormalize(norm_obs=True)
     clip_observations: float = 10.0  # same source (clip_obs=10)
@@ -53,6 +60,12 @@ class PPOConfig:
             raise ValueError("log_std_decay_samples must be >= 1 and log_std_decay_start >= 0")
         if self.log_std_decay_success is not None and self.final_log_std is None:
             raise ValueError("log_std_decay_success needs final_log_std (the std the decay ends at)")
+        if self.use_sde and self.final_log_std is not None:
+            raise ValueError("final_log_std caps a per-action log std; with use_sde the log std is per feature "
+                             "and action, so the exploration schedule is not available (drop one of them)")
+        if self.sde_sample_freq == 0 or self.sde_sample_freq < -1:
+            raise ValueError(f"sde_sample_freq must be -1 (once per rollout) or a number of steps >= 1, "
+                             f"got {self.sde_sample_freq}")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}")
         if self.samples_per_iteration % self.batch_size:
@@ -156,6 +169,8 @@ class TrainConfig:
         if self.algorithm != "ppo" and self.ppo.final_log_std is not None:
             raise ValueError(f"the exploration schedule (ppo.final_log_std) is PPO's; {self.algorithm} learns its "
                              "entropy (off_policy.ent_coef)")
+        if self.algorithm != "ppo" and self.ppo.use_sde:
+            raise ValueError(f"ppo.use_sde (gSDE exploration) is built for PPO here, not for {self.algorithm}")
         if self.ppo.log_std_decay_success is not None and self.eval_every == 0:
             raise ValueError("ppo.log_std_decay_success is checked at the periodic evaluations: set --eval-every > 0")
 

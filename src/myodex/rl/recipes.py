@@ -64,6 +64,10 @@ _ANNEALED_LATE = _ANNEALED + ("log_std_decay_start=500000",)
 # sample count, and takes 0.5M samples (the duck continuation annealed over 0.2M from a more mature policy).
 _ANNEALED_ON_SUCCESS = _HARDER_UPDATES + ("final_log_std=-3.0", "log_std_decay_samples=500000",
                                           "log_std_decay_success=0.8")
+# Temporally and muscle-correlated exploration (gSDE): noise weights on the policy features redrawn every
+# 8 steps (160 ms, the muscles' activation dynamics smooth faster noise away); log std -3.5 gives an
+# action std of about 0.2 at the start, TCDM's (measured: docs/learning.md).
+_SDE = _HARDER_UPDATES + ("use_sde=true", "sde_sample_freq=8", "log_std_init=-3.5")
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("paper", "the paper's PPO and reward (TCDM where it is silent) on myodex's physics defaults"),
@@ -90,6 +94,8 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("annealed-on-success", "'shaped-harder' until an evaluation's stochastic S reaches 0.8, then the "
                                   "exploration std annealed from 0.2 to 0.05 over 0.5M samples",
            env=_SHAPED, ppo=_ANNEALED_ON_SUCCESS),
+    Recipe("shaped-sde", "'shaped-harder' with gSDE exploration: noise correlated across muscles (a linear map of the "
+                         "policy's features) and held for 8 steps, redrawn then", env=_SHAPED, ppo=_SDE),
 )}
 DEFAULT_RECIPE = "paper"
 
