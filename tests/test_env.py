@@ -390,3 +390,32 @@ def test_rollout_runs_every_env_through_its_first_episode_in_lock_step():
     assert batch.episode_metrics(1 - short)["success"] == 1.0  # the last env's finished episode, not yet reset
     batch.reset(np.arange(2))  # a finished batch is not reset by the rollout that finished it
     assert len(list(rollout(batch, lambda _: batch.step_kinematic(), steps=7))) == 7
+
+
+def test_lift_curriculum_lightens_only_its_own_batch():
+    """object_weight < 1 lightens the object by gravity compensation on the batch's own model copies:
+    a duck released 5 cm up floats at weight 0, falls at weight 1, and the shared scene is untouched."""
+    config = EnvConfig(object_weight=0.5, object_weight_samples=1000)
+    assert config.object_weight_at(0) == 0.5 and config.object_weight_at(500) == 0.75
+    assert config.object_weight_at(10_000) == 1.0 and EnvConfig(object_weight=0.3).object_weight_at(10**9) == 0.3
+    with pytest.raises(ValueError, match="object_weight is a fraction"):
+        EnvConfig(object_weight=1.5)
+
+    def height_after_release(batch):
+        qpos = batch.backend.qpos.copy()
+        qpos[:, batch._object_qpos.start + 2] += 0.05
+        qpos[:, :29] = 0.0  # hand out of the way (open, arm at its origin)
+        batch.backend.set_state(np.arange(batch.num_envs), qpos)
+        for _ in range(10):
+            batch.step_controls(np.zeros((batch.num_envs, batch.backend.nu)))
+        return batch.backend.qpos[0, batch._object_qpos.start + 2] - qpos[0, batch._object_qpos.start + 2]
+
+    light = TrackingBatch([get_task("duck-lift")], EnvConfig(object_weight=0.0), seed=0)
+    assert abs(height_after_release(light)) < 1e-3
+    assert height_after_release(TrackingBatch([get_task("duck-lift")], EnvConfig(), seed=0)) < -0.02
+    light.set_object_weight(1.0)
+    assert height_after_release(light) < -0.02
+    with pytest.raises(ValueError, match="shares its models"):
+        TrackingBatch([get_task("duck-lift")], EnvConfig(), seed=0).set_object_weight(0.5)
+    with pytest.raises(ValueError, match="gravity compensation"):
+        TrackingBatch([get_task("duck-lift")], EnvConfig(object_weight=0.5, physics=myodex.physics.PhysicsConfig.myosuite()))

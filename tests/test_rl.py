@@ -598,6 +598,30 @@ def test_sde_exploration_is_wired_into_ppo_and_its_checkpoints(tmp_path):
     assert get_recipe("shaped-sde").ppo_config().use_sde
 
 
+def test_lift_curriculum_raises_the_object_weight_and_evaluation_uses_the_real_one(tmp_path):
+    from myodex.rl.training import _TrainingMonitor, make_training_env
+    from myodex.rl.algorithms import build_model
+
+    env = dataclasses.replace(EnvConfig(), object_weight=0.2, object_weight_samples=128)
+    config = _tiny(iterations=2, eval_every=2, checkpoint_every=2, env=env)
+    training_env = make_training_env(config)
+    model, monitor = build_model(training_env, config), _TrainingMonitor(None, config)
+    batch = training_env.venv.batch
+
+    def weights():
+        return {round(1.0 - m.body_gravcomp[m.body(t.object).id], 6) for m, t in zip(batch.backend.models, batch.env_tasks)}
+
+    assert weights() == {0.2}
+    model.learn(total_timesteps=64, callback=monitor, progress_bar=False)
+    model.learn(total_timesteps=64, reset_num_timesteps=False, callback=monitor, progress_bar=False)
+    assert weights() == {0.6}  # the second rollout started at 64 of 128 samples: 0.2 + 0.8 / 2
+    train(config, tmp_path, progress=False)
+    policy = TrainedPolicy.load(tmp_path)
+    tasks = resolve_tasks(TASKS)
+    real = evaluate(policy, tasks, episodes=1, modes=("deterministic",), env_config=EnvConfig())
+    assert evaluate(policy, tasks, episodes=1, modes=("deterministic",)) == real
+
+
 def test_a_run_stored_by_an_older_myodex_resumes(trained_run, tmp_path):
     """Fields added to the job and config types since a run started (robot, algorithm, off_policy ...)
     take their defaults: the stored run.json and config.json still describe the same job."""

@@ -57,6 +57,11 @@ class EnvConfig:
     approach_lift: float = 0.05  # m the rest posture's shoulder is raised above the pre-grasp
     init_qpos_noise: float = 0.0  # uniform noise (rad or m) on the hand joints at reset, seeded
     reference_init: float = 0.0  # fraction of resets at a random reference step (RSI); evaluation uses 0
+    # Lift curriculum (training only; every evaluation uses the real weight): gravity acts on this fraction
+    # of the object's weight (MuJoCo gravcomp on the object body), rising linearly to 1 over
+    # object_weight_samples training samples (0: stays at object_weight). A light object follows a weak grip.
+    object_weight: float = 1.0
+    object_weight_samples: int = 0
     object_position_noise: float = 0.0  # m, std of Gaussian noise on the *observed* object position
     num_threads: int | None = None  # physics threads; default: the cores this process may use
     substeps: int = 10  # 2 ms MuJoCo steps per 20 ms policy step
@@ -85,10 +90,19 @@ class EnvConfig:
             raise ValueError("target_lookahead must be a non-empty tuple of non-negative step offsets")
         if not 0.0 <= self.reference_init <= 1.0:
             raise ValueError("reference_init is a fraction of resets and must be in [0, 1]")
+        if not 0.0 <= self.object_weight <= 1.0 or self.object_weight_samples < 0:
+            raise ValueError("object_weight is a fraction of the object's weight in [0, 1] and "
+                             "object_weight_samples a number of training samples >= 0")
         if self.object_position_noise < 0:
             raise ValueError("object_position_noise is a standard deviation in metres and must be >= 0")
         if self.time_encoding_dims % 2:
             raise ValueError("time_encoding_dims must be even (sin/cos pairs)")
+
+    def object_weight_at(self, samples: int) -> float:
+        """The lift curriculum's object weight fraction after ``samples`` training samples."""
+        if self.object_weight_samples == 0:
+            return self.object_weight
+        return min(1.0, self.object_weight + (1.0 - self.object_weight) * samples / self.object_weight_samples)
 
     def _check_position_controlled(self) -> None:
         """Options that exist only for the MyoHand's muscles, shoulder or demonstrated joints say so."""

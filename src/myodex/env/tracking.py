@@ -12,6 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple, Sequence
 
+import copy
+
 import mujoco
 import numpy as np
 
@@ -60,6 +62,13 @@ class TrackingBatch:
         self.robot = get_robot(self.config.robot)
         self.action_size = self.robot.action_size
         models = [physics.load_model(task.object, self.config.physics, self.robot.name) for task in self.env_tasks]
+        if self.config.object_weight != 1.0:  # own copies: the loaded models are shared and read-only
+            if min(m.ngravcomp for m in models) == 0:
+                raise ValueError("object_weight < 1 lightens the object by gravity compensation, which MuJoCo "
+                                 "applies only in a scene compiled with some (arm_dynamics='compensated', the "
+                                 "default); use that or object_weight=1")
+            copies = {id(m): copy.deepcopy(m) for m in models}
+            models = [copies[id(m)] for m in models]
         self.backend = RolloutBackend(models, self.config.num_threads)
         if abs(self.backend.timestep * self.config.substeps - CONTROL_DT) > 1e-12:
             raise ValueError(f"substeps * timestep must equal the reference step of {CONTROL_DT} s")
@@ -68,6 +77,8 @@ class TrackingBatch:
                                         self.robot.robot_dofs)
         self._setup_model_constants(models)
         self._setup_references()
+        if self.config.object_weight != 1.0:
+            self.set_object_weight(self.config.object_weight)
         if self.config.muscle_action == "hold":
             hold = {t.name: task_hold_activations(t.name, self.config.physics, self.config.pregrasp) for t in self.unique_tasks}
             self._hold_excitation = np.array([hold[t.name] for t in self.env_tasks])
@@ -201,6 +212,14 @@ class TrackingBatch:
         self.backend.time[env_ids] = 0.0
         if fell_back.any():  # a failed approach starts from the plain pre-grasp instead
             self.backend.set_state(env_ids[fell_back], pregrasp[fell_back])
+
+    def set_object_weight(self, fraction: float) -> None:
+        """Let gravity act on ``fraction`` of each object's weight (the lift curriculum; 1: the task)."""
+        if fraction != 1.0 and self.config.object_weight == 1.0:
+            raise ValueError("this batch shares its models (object_weight=1): make it with object_weight < 1 "
+                             "to lighten its objects")
+        for model, task in zip(self.backend.models, self.env_tasks):
+            model.body_gravcomp[model.body(task.object).id] = 1.0 - fraction
 
     def reseed(self, seed: int | None) -> None:
         self._rngs = [np.random.default_rng(None if seed is None else seed + i) for i in range(self.num_envs)]

@@ -49,7 +49,7 @@ def evaluate(
     # Always the paper's protocol: from t = 0 exactly at the pre-grasp (no reference-state initialisation,
     # no start-posture noise, whatever the policy trained with).
     config = dataclasses.replace(config, object_position_noise=object_position_noise_mm / 1000.0, reference_init=0.0,
-                                 init_qpos_noise=0.0)
+                                 init_qpos_noise=0.0, object_weight=1.0, object_weight_samples=0)
     noiseless = config.object_position_noise == 0
     repeats = {mode: 1 if mode != "stochastic" and noiseless else episodes for mode in modes}
     slots = [(mode, task) for mode in modes for task in tasks for _ in range(repeats[mode])]

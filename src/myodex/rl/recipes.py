@@ -68,6 +68,9 @@ _ANNEALED_ON_SUCCESS = _HARDER_UPDATES + ("final_log_std=-3.0", "log_std_decay_s
 # 8 steps (160 ms, the muscles' activation dynamics smooth faster noise away); log std -3.5 gives an
 # action std of about 0.2 at the start, TCDM's (measured: docs/learning.md).
 _SDE = _HARDER_UPDATES + ("use_sde=true", "sde_sample_freq=8", "log_std_init=-3.5")
+# Lift curriculum: the object starts at a fifth of its weight, so that a weak grip already carries it and a
+# lift is found, and gets its full weight back linearly over the first 1M samples (evaluations: full weight).
+_LIGHT = _SHAPED + ("object_weight=0.2", "object_weight_samples=1000000")
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("paper", "the paper's PPO and reward (TCDM where it is silent) on myodex's physics defaults"),
@@ -94,6 +97,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("annealed-on-success", "'shaped-harder' until an evaluation's stochastic S reaches 0.8, then the "
                                   "exploration std annealed from 0.2 to 0.05 over 0.5M samples",
            env=_SHAPED, ppo=_ANNEALED_ON_SUCCESS),
+    Recipe("shaped-light", "'shaped-harder' with a lift curriculum: the object at 20% of its weight, back to 100% "
+                           "linearly over the first 1M samples (evaluations always at full weight)",
+           env=_LIGHT, ppo=_HARDER_UPDATES),
     Recipe("shaped-sde", "'shaped-harder' with gSDE exploration: noise correlated across muscles (a linear map of the "
                          "policy's features) and held for 8 steps, redrawn then", env=_SHAPED, ppo=_SDE),
 )}

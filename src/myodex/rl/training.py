@@ -75,7 +75,10 @@ class _TrainingMonitor(BaseCallback):
         self.refill_until = refill_until  # off-policy resume without its buffer: no updates before
 
     def _on_rollout_start(self) -> None:
-        """Apply the exploration schedule before the rollout, so its log-probabilities are the capped policy's."""
+        """Apply the exploration schedule before the rollout, so its log-probabilities are the capped policy's,
+        and the lift curriculum's object weight."""
+        if self.config.env.object_weight != 1.0:
+            self.training_env.venv.batch.set_object_weight(self.config.env.object_weight_at(self.model.num_timesteps))
         ceiling = log_std_ceiling(self.ppo, self.model.num_timesteps, self.decay_start)
         if ceiling is not None:
             with torch.no_grad():
