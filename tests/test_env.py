@@ -419,3 +419,37 @@ def test_lift_curriculum_lightens_only_its_own_batch():
         TrackingBatch([get_task("duck-lift")], EnvConfig(), seed=0).set_object_weight(0.5)
     with pytest.raises(ValueError, match="gravity compensation"):
         TrackingBatch([get_task("duck-lift")], EnvConfig(object_weight=0.5, physics=myodex.physics.PhysicsConfig.myosuite()))
+
+
+def test_object_following_arm_carries_the_pregrasp_hand_with_the_reference_object():
+    """arm_action="object": the shoulder target at action 0 keeps the wrist where the pre-grasp put it
+    relative to the object at every reference step, and equals the pre-grasp while the object rests."""
+    import mujoco
+
+    from myodex import rotations
+
+    batch = TrackingBatch([get_task("duck-lift")], EnvConfig(arm_action="object"), seed=0)
+    model, data = batch.backend.models[0], None
+    data = mujoco.MjData(model)
+    lunate, duck = model.body("lunate").id, model.body("duck").id
+
+    def wrist_in_object_frame(step):
+        qpos = batch._init_qpos[0].copy()
+        qpos[:6] = batch._arm_base[0, step]
+        qpos[batch._object_qpos] = np.concatenate([batch._target_pos[0, step],
+                                                    rotations.to_intrinsic_xyz(batch._target_quat[0, step])])
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        return data.xmat[duck].reshape(3, 3).T @ (data.xpos[lunate] - data.xpos[duck])
+
+    top = int(np.argmax(batch._target_pos[0, :, 2]))
+    assert batch._target_pos[0, top, 2] - batch._target_pos[0, 0, 2] > 0.05  # the duck goes 5+ cm up there
+    np.testing.assert_allclose(wrist_in_object_frame(top), wrist_in_object_frame(0), atol=1e-6)
+    np.testing.assert_allclose(batch._arm_base[0, 0], batch._init_qpos[0, :6], atol=1e-9)
+    assert np.abs(batch._arm_base[0, top] - batch._init_qpos[0, :6]).max() > 0.05
+    ctrl = batch.controls(np.zeros((1, batch.action_size)))[0, :6]
+    np.testing.assert_allclose(ctrl, batch._arm_base[0, 1])  # the target of the step being taken
+    with pytest.raises(ValueError, match="use one of them"):
+        EnvConfig(arm_action="object", reference_init=0.5)
+    with pytest.raises(ValueError, match="arm_action must be"):
+        EnvConfig(arm_action="demo")

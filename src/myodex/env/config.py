@@ -47,7 +47,11 @@ class EnvConfig:
     target_lookahead: tuple[int, ...] = (0, 1, 5, 10)  # reference steps ahead in the observation
     time_encoding_dims: int = 8  # sinusoidal positional encoding of the step index
     muscle_action: Literal["sigmoid", "affine", "hold"] = "sigmoid"  # [-1, 1] -> [0, 1]; hold: 0 holds the pre-grasp
-    arm_action_scale: float = 1.0  # shoulder target = pre-grasp + a * arm_action_scale * half the joint range
+    arm_action_scale: float = 1.0  # shoulder target = base + a * arm_action_scale * half the joint range
+    # The base of the shoulder target: "pregrasp" (the paper's: the pre-grasp arm posture, constant), or
+    # "object": the arm posture that carries the pre-grasp hand rigidly along the reference object motion
+    # to the next step (clipped to the servos' range), so action 0 moves the arm where a held object must go.
+    arm_action: Literal["pregrasp", "object"] = "pregrasp"
     observe_activations: bool = False  # append the 39 muscle activations to the observation (myosuite does)
     reset: Literal["pregrasp", "approach"] = "pregrasp"  # approach: planned free-space reach first
     # repaired: inside joint ranges, out of object and table; repaired-hand: the first repair (wrist and
@@ -82,6 +86,11 @@ class EnvConfig:
             raise ValueError(f"pregrasp must be 'repaired', 'repaired-hand' or 'shipped', got {self.pregrasp!r}")
         if self.reset not in ("pregrasp", "approach"):
             raise ValueError(f"reset must be 'pregrasp' or 'approach', got {self.reset!r}")
+        if self.arm_action not in ("pregrasp", "object"):
+            raise ValueError(f"arm_action must be 'pregrasp' or 'object', got {self.arm_action!r}")
+        if self.arm_action == "object" and self.reference_init > 0:
+            raise ValueError("reference_init starts at the demonstrated arm posture, which arm_action='object' "
+                             "does not follow (the arm would jump at the first step); use one of them")
         if not 0 < self.arm_action_scale <= 1:
             raise ValueError("arm_action_scale is a fraction of the shoulder joints' half range, in (0, 1]")
         if self.approach_steps < 1:
@@ -109,7 +118,7 @@ class EnvConfig:
         robot = ROBOTS[self.robot]
         myohand_only = {
             "muscle_action": self.muscle_action != "sigmoid", "observe_activations": self.observe_activations,
-            "arm_action_scale": self.arm_action_scale != 1.0, "reset='approach'": self.reset == "approach",
+            "arm_action_scale": self.arm_action_scale != 1.0, "arm_action='object'": self.arm_action != "pregrasp", "reset='approach'": self.reset == "approach",
             "reference_init (demonstrated MyoHand joints)": self.reference_init > 0,
             "hand_pose_scale (demonstrated MyoHand joints)": self.reward.hand_pose_scale != 0,
         }

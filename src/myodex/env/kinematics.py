@@ -88,3 +88,30 @@ class BodyKinematics:
         """Centre of mass (MuJoCo's ``xipos``), (N, 3)."""
         pos, rot = self.pose(qpos)
         return pos + rot @ self.com_offset
+
+
+def object_following_arm(model: mujoco.MjModel, arm_joint: int, arm_qpos: np.ndarray, object_pos: np.ndarray,
+                         object_quat: np.ndarray) -> np.ndarray:
+    """Arm joint values (T, 6) that carry the hand rigidly with an object moving through world poses
+    ``object_pos`` (T, 3) / ``object_quat`` (T, 4), starting from ``arm_qpos`` (6,) at pose 0.
+
+    The arm is a body on the world with 3 slides then 3 hinges (x, y, z, anchored at its origin), so
+    its frame is ``T(p0 + slides) Rx Ry Rz``; the wanted frame is the object's motion since pose 0
+    applied to the start frame, solved for the slides and the intrinsic xyz angles.
+    """
+    body = model.jnt_bodyid[arm_joint]
+    joints = range(arm_joint, arm_joint + 6)
+    axes = np.eye(3)[[0, 1, 2, 0, 1, 2]]
+    slide, hinge = mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_HINGE
+    if (model.body_parentid[body] != 0 or not np.allclose(model.body_quat[body], [1, 0, 0, 0])
+            or [model.jnt_type[j] for j in joints] != [slide] * 3 + [hinge] * 3
+            or not np.allclose(model.jnt_axis[list(joints)], axes) or not np.allclose(model.jnt_pos[list(joints)], 0)
+            or any(model.jnt_bodyid[j] != body for j in joints)):
+        raise ValueError("the object-following arm needs 3 slides and 3 hinges (x, y, z) at the origin of a "
+                         "body on the world")
+    origin = model.body_pos[body]
+    start_pos, start_quat = origin + arm_qpos[:3], rotations.from_intrinsic_xyz(arm_qpos[3:6])
+    motion = rotations.multiply(object_quat, rotations.conjugate(object_quat[0])[None])
+    pos = object_pos + np.einsum("tij,j->ti", rotations.to_matrix(motion), start_pos - object_pos[0])
+    quat = rotations.multiply(motion, np.broadcast_to(start_quat, motion.shape))
+    return np.concatenate([pos - origin, rotations.to_intrinsic_xyz(quat)], axis=1)

@@ -20,11 +20,11 @@ import numpy as np
 from myodex import physics, rotations
 from myodex.env.backend import RolloutBackend
 from myodex.env.config import EnvConfig
-from myodex.env.kinematics import BodyKinematics
+from myodex.env.kinematics import BodyKinematics, object_following_arm
 from myodex.env.muscle_hold import task_hold_activations
 from myodex.env.observation import NUM_ARM, ObservationLayout, build_observation
 from myodex.env.reward import reward_terms
-from myodex.robots import ROBOTS, get_robot
+from myodex.robots import ARM_ROOT_JOINT, ROBOTS, get_robot
 from myodex.tasks import CONTROL_DT, Task
 
 NUM_MUSCLES = ROBOTS["myohand"].muscles
@@ -149,6 +149,12 @@ class TrackingBatch:
         lifted &= np.arange(1, self._target_pos.shape[1])[None] <= horizons[:, None]
         self._lifted_frames = lifted.sum(axis=1)[self.task_index]
         self._lookahead = np.array(self.config.target_lookahead)
+        if self.config.arm_action == "object":  # (tasks, steps, 6) shoulder targets at action 0
+            model, first = self.backend.models[0], [list(self.task_index).index(k) for k in range(len(unique))]
+            arm = [object_following_arm(model, model.joint(ARM_ROOT_JOINT).id, self._init_qpos[i, :NUM_ARM],
+                                        self._target_pos[k] + self._object_rest, self._target_quat[k])
+                   for k, i in enumerate(first)]
+            self._arm_base = np.clip(np.array(arm), self._arm_ctrl_range[:, 0], self._arm_ctrl_range[:, 1])
 
     # ------------------------------------------------------------------ state
     def reset(self, env_ids: np.ndarray) -> None:
@@ -248,7 +254,11 @@ class TrackingBatch:
 
     def _muscle_controls(self, actions: np.ndarray) -> np.ndarray:
         ctrl = np.empty_like(actions)
-        arm_target = self._init_qpos[:, :NUM_ARM] + actions[:, :NUM_ARM] * self.config.arm_action_scale * self._arm_half_range
+        if self.config.arm_action == "object":
+            base = self._arm_base[self.task_index, np.minimum(self.step_count + 1, self._arm_base.shape[1] - 1)]
+        else:
+            base = self._init_qpos[:, :NUM_ARM]
+        arm_target = base + actions[:, :NUM_ARM] * self.config.arm_action_scale * self._arm_half_range
         ctrl[:, :NUM_ARM] = np.clip(arm_target, self._arm_ctrl_range[:, 0], self._arm_ctrl_range[:, 1])
         muscle = actions[:, NUM_ARM:]
         if self.config.muscle_action == "sigmoid":  # myosuite's map: 1 / (1 + exp(-5 (a - 0.5)))

@@ -71,6 +71,10 @@ _SDE = _HARDER_UPDATES + ("use_sde=true", "sde_sample_freq=8", "log_std_init=-3.
 # Lift curriculum: the object starts at a fifth of its weight, so that a weak grip already carries it and a
 # lift is found, and gets its full weight back linearly over the first 1M samples (evaluations: full weight).
 _LIGHT = _SHAPED + ("object_weight=0.2", "object_weight_samples=1000000")
+# The shoulder's action 0 follows the reference: the arm carries the pre-grasp hand along the object's
+# reference motion, so a lift needs only a grip (holding still now needs the arm held back); no
+# reference-state init (its demonstrated arm is not where this arm target goes).
+_FOLLOW = _START + ("arm_action=object", "hand_pose_scale=1.0", "lifted_tracking_scale=1.0", "effort_scale=0.0")
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("paper", "the paper's PPO and reward (TCDM where it is silent) on myodex's physics defaults"),
@@ -100,6 +104,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("shaped-light", "'shaped-harder' with a lift curriculum: the object at 20% of its weight, back to 100% "
                            "linearly over the first 1M samples (evaluations always at full weight)",
            env=_LIGHT, ppo=_HARDER_UPDATES),
+    Recipe("shaped-follow", "'shaped-harder' with the shoulder's action 0 carrying the hand along the reference "
+                            "object motion (arm_action=object) instead of holding the pre-grasp; no reference-state init",
+           env=_FOLLOW, ppo=_HARDER_UPDATES),
     Recipe("shaped-sde", "'shaped-harder' with gSDE exploration: noise correlated across muscles (a linear map of the "
                          "policy's features) and held for 8 steps, redrawn then", env=_SHAPED, ppo=_SDE),
 )}
