@@ -109,6 +109,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
            env=_FOLLOW, ppo=_HARDER_UPDATES),
     Recipe("shaped-sde", "'shaped-harder' with gSDE exploration: noise correlated across muscles (a linear map of the "
                          "policy's features) and held for 8 steps, redrawn then", env=_SHAPED, ppo=_SDE),
+    Recipe("shaped-sde-light", "'shaped-sde' with the lift curriculum of 'shaped-light': held, correlated noise on a "
+                               "light object lifts it in half the episodes before any learning "
+                               "(benchmarks/exploration_lift.py)", env=_LIGHT, ppo=_SDE),
 )}
 DEFAULT_RECIPE = "paper"
 
