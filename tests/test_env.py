@@ -222,16 +222,18 @@ def test_lift_metrics_tell_lifting_from_holding_still():
 
 def test_shaping_terms_weighted_in_one_place():
     config = RewardConfig(lifted_tracking_scale=2.0, proximity_scale=0.5, proximity_sharpness=40.0,
-                          hand_pose_scale=3.0, hand_pose_sharpness=5.0)
+                          hand_pose_scale=3.0, hand_pose_sharpness=5.0, coarse_tracking_scale=1.5)
     assert config.scales()["hand_pose"] == 3.0 and set(config.scales()) == {
-        "tracking", "lift", "effort", "lifted_tracking", "proximity", "hand_pose"}
+        "tracking", "lift", "effort", "lifted_tracking", "proximity", "hand_pose", "coarse_tracking"}
     terms = reward_terms(
-        config, position_error=np.array([0.0, 0.0]), orientation_error=np.zeros(2),
+        config, position_error=np.array([0.0, 0.1]), orientation_error=np.zeros(2),
         object_height=np.zeros(2), target_height=np.array([0.05, 0.0]), lift_threshold=np.full(2, 0.02),
         muscle_activation=np.zeros((2, 39)), hand_object_distance=np.array([0.0, 0.05]),
         hand_pose_error=np.array([0.0, 0.2]),
     )
     np.testing.assert_allclose(terms["lifted_tracking"], [2.0, 0.0])  # only where the reference is up
+    np.testing.assert_allclose(terms["coarse_tracking"], [1.5, 1.5 * np.exp(-1.0)])  # 10 cm off: still 0.37
+    assert terms["tracking"][1] < 0.01  # where the paper's term is ~0
     np.testing.assert_allclose(terms["proximity"], [0.5, 0.5 * np.exp(-2.0)])
     np.testing.assert_allclose(terms["hand_pose"], [3.0, 3.0 * np.exp(-1.0)])
     off = reward_terms(RewardConfig(), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), np.full(2, 0.02),

@@ -27,12 +27,16 @@ class RewardConfig:
     proximity_sharpness: float = 40.0  # k, 1/m (myosuite base_err_scale)
     hand_pose_scale: float = 0.0  # myosuite's "pose" term: exp(-k |q - q_ref(t)|^2) to the demonstrated hand
     hand_pose_sharpness: float = 5.0  # k, 1/rad^2 (myosuite qpos_err_scale)
+    # A broad position term beside the paper's: exp(-k |dp|) with k = 10/m is still 0.37 at 10 cm, where
+    # exp(-50 |dp|) is 0.007, so following a long, fast reference motion pays before it is within 1 cm.
+    coarse_tracking_scale: float = 0.0
+    coarse_position_sharpness: float = 10.0  # 1/m
 
     def scales(self) -> dict[str, float]:
         """Each reward term's weight, by term name (applied in one place: ``reward.reward_terms``)."""
         return {"tracking": self.tracking_scale, "lift": self.lift_scale, "effort": self.effort_scale,
                 "lifted_tracking": self.lifted_tracking_scale, "proximity": self.proximity_scale,
-                "hand_pose": self.hand_pose_scale}
+                "hand_pose": self.hand_pose_scale, "coarse_tracking": self.coarse_tracking_scale}
 
 
 @dataclass(frozen=True)

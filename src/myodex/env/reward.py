@@ -32,5 +32,6 @@ def reward_terms(
         "lifted_tracking": lambda: tracking * target_lifted,
         "proximity": lambda: np.exp(-config.proximity_sharpness * hand_object_distance),
         "hand_pose": lambda: np.exp(-config.hand_pose_sharpness * hand_pose_error),
+        "coarse_tracking": lambda: np.exp(-config.coarse_position_sharpness * position_error),
     }
     return {name: scales[name] * term() if scales[name] else zero.copy() for name, term in unscaled.items()}

@@ -75,6 +75,9 @@ _LIGHT = _SHAPED + ("object_weight=0.2", "object_weight_samples=1000000")
 # reference motion, so a lift needs only a grip (holding still now needs the arm held back); no
 # reference-state init (its demonstrated arm is not where this arm target goes).
 _FOLLOW = _START + ("arm_action=object", "hand_pose_scale=1.0", "lifted_tracking_scale=1.0", "effort_scale=0.0")
+# The curriculum plus a broad position term (exp(-10 |dp|), weight 1): objects lifted but not yet
+# following their reference (mug, stamp) are paid for closing a 10-30 cm gap, not only the last 1 cm.
+_LIGHT_COARSE = _LIGHT + ("coarse_tracking_scale=1.0",)
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("paper", "the paper's PPO and reward (TCDM where it is silent) on myodex's physics defaults"),
@@ -104,6 +107,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("shaped-light", "'shaped-harder' with a lift curriculum: the object at 20% of its weight, back to 100% "
                            "linearly over the first 1M samples (evaluations always at full weight)",
            env=_LIGHT, ppo=_HARDER_UPDATES),
+    Recipe("shaped-light-coarse", "'shaped-light' plus a broad position-tracking term, exp(-10 |dp|) with weight 1, "
+                                  "so following a long reference motion pays before the object is within 1 cm",
+           env=_LIGHT_COARSE, ppo=_HARDER_UPDATES),
     Recipe("shaped-follow", "'shaped-harder' with the shoulder's action 0 carrying the hand along the reference "
                             "object motion (arm_action=object) instead of holding the pre-grasp; no reference-state init",
            env=_FOLLOW, ppo=_HARDER_UPDATES),
