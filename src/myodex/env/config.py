@@ -122,7 +122,8 @@ class EnvConfig:
         robot = ROBOTS[self.robot]
         myohand_only = {
             "muscle_action": self.muscle_action != "sigmoid", "observe_activations": self.observe_activations,
-            "arm_action_scale": self.arm_action_scale != 1.0, "arm_action='object'": self.arm_action != "pregrasp", "reset='approach'": self.reset == "approach",
+            "arm_action_scale": self.arm_action_scale != 1.0, "arm_action='object'": self.arm_action != "pregrasp",
+            "reset='approach'": self.reset == "approach",
             "reference_init (demonstrated MyoHand joints)": self.reference_init > 0,
             "hand_pose_scale (demonstrated MyoHand joints)": self.reward.hand_pose_scale != 0,
         }

@@ -9,10 +9,9 @@ and the paper's metrics are computed, all vectorised over the batch. One robot p
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import NamedTuple, Sequence
-
-import copy
 
 import mujoco
 import numpy as np
@@ -69,6 +68,8 @@ class TrackingBatch:
                                  "default); use that or object_weight=1")
             copies = {id(m): copy.deepcopy(m) for m in models}
             models = [copies[id(m)] for m in models]
+            # each copy once, with its object's body: what set_object_weight changes
+            self._object_bodies = {id(m): (m, m.body(t.object).id) for m, t in zip(models, self.env_tasks)}.values()
         self.backend = RolloutBackend(models, self.config.num_threads)
         if abs(self.backend.timestep * self.config.substeps - CONTROL_DT) > 1e-12:
             raise ValueError(f"substeps * timestep must equal the reference step of {CONTROL_DT} s")
@@ -150,10 +151,9 @@ class TrackingBatch:
         self._lifted_frames = lifted.sum(axis=1)[self.task_index]
         self._lookahead = np.array(self.config.target_lookahead)
         if self.config.arm_action == "object":  # (tasks, steps, 6) shoulder targets at action 0
-            model, first = self.backend.models[0], [list(self.task_index).index(k) for k in range(len(unique))]
-            arm = [object_following_arm(model, model.joint(ARM_ROOT_JOINT).id, self._init_qpos[i, :NUM_ARM],
-                                        self._target_pos[k] + self._object_rest, self._target_quat[k])
-                   for k, i in enumerate(first)]
+            model = self.backend.models[0]
+            arm = [object_following_arm(model, model.joint(ARM_ROOT_JOINT).id, start[:NUM_ARM], p + self._object_rest, q)
+                   for start, p, q in zip(init_qpos, self._target_pos, self._target_quat)]
             self._arm_base = np.clip(np.array(arm), self._arm_ctrl_range[:, 0], self._arm_ctrl_range[:, 1])
 
     # ------------------------------------------------------------------ state
@@ -224,8 +224,8 @@ class TrackingBatch:
         if fraction != 1.0 and self.config.object_weight == 1.0:
             raise ValueError("this batch shares its models (object_weight=1): make it with object_weight < 1 "
                              "to lighten its objects")
-        for model, task in zip(self.backend.models, self.env_tasks):
-            model.body_gravcomp[model.body(task.object).id] = 1.0 - fraction
+        for model, body in self._object_bodies:
+            model.body_gravcomp[body] = 1.0 - fraction
 
     def reseed(self, seed: int | None) -> None:
         self._rngs = [np.random.default_rng(None if seed is None else seed + i) for i in range(self.num_envs)]

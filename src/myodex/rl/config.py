@@ -45,7 +45,7 @@ class PPOConfig:
     # linear map of the policy's last hidden features whose weights are redrawn every sde_sample_freq
     # steps (-1: once per rollout), so it is correlated across muscles and held over time, as a sustained
     # grip or lift needs (Lattice's argument for MyoHand). log_std_init is then the log std of those
-    # weights; the action std is that times the feature norm (docs/learning.md gives the measured value).
+    # weights; the action std is that times the feature norm (measured values: docs/training.md).
     use_sde: bool = False
     sde_sample_freq: int = 4
     max_grad_norm: float = 0.5  # SB3 default, kept by TCDM

@@ -66,7 +66,7 @@ _ANNEALED_ON_SUCCESS = _HARDER_UPDATES + ("final_log_std=-3.0", "log_std_decay_s
                                           "log_std_decay_success=0.8")
 # Temporally and muscle-correlated exploration (gSDE): noise weights on the policy features redrawn every
 # 8 steps (160 ms, the muscles' activation dynamics smooth faster noise away); log std -3.5 gives an
-# action std of about 0.2 at the start, TCDM's (measured: docs/learning.md).
+# action std of 0.21 at the start, about TCDM's 0.2 (measured: docs/training.md).
 _SDE = _HARDER_UPDATES + ("use_sde=true", "sde_sample_freq=8", "log_std_init=-3.5")
 # Lift curriculum: the object starts at a fifth of its weight, so that a weak grip already carries it and a
 # lift is found, and gets its full weight back linearly over the first 1M samples (evaluations: full weight).
