@@ -598,6 +598,32 @@ def test_sde_exploration_is_wired_into_ppo_and_its_checkpoints(tmp_path):
     assert get_recipe("shaped-sde").ppo_config().use_sde
 
 
+def test_shoulder_noise_starts_at_its_own_std_and_survives_resume_and_reset(tmp_path):
+    """arm_log_std_init: the first NUM_ARM actions start at their own log std (per action, and per
+    feature with gSDE), checkpoints keep what was learned, fine-tuning's reset restores both values."""
+    import torch
+
+    from myodex.rl.algorithms import build_model, reset_log_std
+    from myodex.rl.recipes import get_recipe
+    from myodex.rl.training import make_training_env
+
+    with pytest.raises(ValueError, match="arm_log_std_init sets PPO's"):
+        _tiny(algorithm="sac", ppo=dataclasses.replace(TINY_PPO, arm_log_std_init=-3.0))
+    ppo = dataclasses.replace(TINY_PPO, arm_log_std_init=-3.0)
+    train(_tiny(iterations=1, eval_every=1, checkpoint_every=1, ppo=ppo), tmp_path, progress=False)
+    log_std = TrainedPolicy.load(tmp_path / "checkpoints" / "iter_1.zip").model.policy.log_std.detach().numpy()
+    assert np.allclose(log_std[:6], -3.0, atol=0.01) and np.allclose(log_std[6:], -1.6, atol=0.01), log_std
+    sde = _tiny(ppo=dataclasses.replace(ppo, use_sde=True))
+    model = build_model(make_training_env(sde), sde)
+    assert (model.policy.log_std[:, :6] == -3.0).all() and (model.policy.log_std[:, 6:] == -1.6).all()
+    with torch.no_grad():
+        model.policy.log_std.fill_(0.0)
+    reset_log_std(model, sde.ppo)
+    assert (model.policy.log_std[:, :6] == -3.0).all() and (model.policy.log_std[:, 6:] == -1.6).all()
+    reach = get_recipe("shaped-reach")
+    assert reach.env_config().arm_action_scale == 1.0 and reach.ppo_config().arm_log_std_init == -3.0
+
+
 def test_lift_curriculum_raises_the_object_weight_and_evaluation_uses_the_real_one(tmp_path):
     from myodex.rl.training import _TrainingMonitor, make_training_env
     from myodex.rl.algorithms import build_model

@@ -14,7 +14,8 @@ from typing import Callable
 import numpy as np
 import torch
 
-from myodex.rl.config import TrainConfig
+from myodex.env.observation import NUM_ARM
+from myodex.rl.config import PPOConfig, TrainConfig
 
 _ACTIVATION = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU}
 
@@ -48,7 +49,7 @@ def build_model(env, config: TrainConfig):
     cls = algorithm_class(config.algorithm)
     if not is_off_policy(config.algorithm):
         ppo = config.ppo
-        return cls(
+        model = cls(
             "MlpPolicy", env,
             learning_rate=ppo.learning_rate, n_steps=config.n_steps, batch_size=ppo.batch_size,
             n_epochs=ppo.n_epochs, gamma=ppo.gamma, gae_lambda=ppo.gae_lambda, clip_range=ppo.clip_range,
@@ -61,6 +62,8 @@ def build_model(env, config: TrainConfig):
             },
             seed=config.seed, device="cpu", verbose=0,
         )
+        reset_log_std(model, ppo)
+        return model
     off = config.off_policy
     options = {"policy_delay": off.policy_delay} if config.algorithm == "crossq" else {"tau": off.tau}
     return cls(
@@ -71,6 +74,16 @@ def build_model(env, config: TrainConfig):
         policy_kwargs={"net_arch": {"pi": list(off.policy_layers), "qf": list(off.critic_layers)}},
         seed=config.seed, device="cpu", verbose=0, **options,
     )
+
+
+def reset_log_std(model, ppo: PPOConfig) -> None:
+    """Set a PPO policy's exploration to its initial value: ``ppo.log_std_init`` on every action, or
+    ``ppo.arm_log_std_init`` on the shoulder actions where given (per action; with gSDE per feature
+    and action)."""
+    with torch.no_grad():
+        model.policy.log_std.fill_(ppo.log_std_init)
+        if ppo.arm_log_std_init is not None:
+            model.policy.log_std[..., :NUM_ARM] = ppo.arm_log_std_init
 
 
 def action_distribution(name: str, model, observation: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:

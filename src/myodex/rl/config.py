@@ -8,6 +8,8 @@ import json
 from dataclasses import dataclass, field
 from typing import Any, Iterable
 
+import numpy as np
+
 from myodex import __version__
 from myodex.env.config import EnvConfig, RewardConfig
 from myodex.overrides import from_fields
@@ -32,6 +34,10 @@ class PPOConfig:
     learning_rate: float = 1e-5  # TCDM experiments/agent/ppo.yaml; myosuite hydra_myo_sb3_ppo_config.yaml
     activation: str = "tanh"  # SB3 default, kept by TCDM's ActorCriticPolicy
     log_std_init: float = -1.6  # TCDM ppo.yaml (std 0.2)
+    # Log std of the shoulder actions (the first NUM_ARM) at the start; None: log_std_init. With the
+    # full shoulder range (arm_action_scale=1) a std of 0.05 moves the arm as little as std 0.2 does at
+    # a quarter of the range, while the mean can still reach every joint limit (docs/learning.md).
+    arm_log_std_init: float | None = None
     # Exploration schedule: the policy's log std is capped at log_std_init until log_std_decay_start
     # samples, then by a line down to final_log_std over log_std_decay_samples more (then constant).
     # None: the std is learned freely (paper). With log_std_decay_success, the decay waits (from
@@ -60,6 +66,8 @@ class PPOConfig:
             raise ValueError("log_std_decay_samples must be >= 1 and log_std_decay_start >= 0")
         if self.log_std_decay_success is not None and self.final_log_std is None:
             raise ValueError("log_std_decay_success needs final_log_std (the std the decay ends at)")
+        if self.arm_log_std_init is not None and not np.isfinite(self.arm_log_std_init):
+            raise ValueError(f"arm_log_std_init must be a finite log std, got {self.arm_log_std_init}")
         if self.use_sde and self.final_log_std is not None:
             raise ValueError("final_log_std caps a per-action log std; with use_sde the log std is per feature "
                              "and action, so the exploration schedule is not available (drop one of them)")
@@ -168,6 +176,9 @@ class TrainConfig:
             raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {self.algorithm!r}")
         if self.algorithm != "ppo" and self.ppo.final_log_std is not None:
             raise ValueError(f"the exploration schedule (ppo.final_log_std) is PPO's; {self.algorithm} learns its "
+                             "entropy (off_policy.ent_coef)")
+        if self.algorithm != "ppo" and self.ppo.arm_log_std_init is not None:
+            raise ValueError(f"ppo.arm_log_std_init sets PPO's initial shoulder noise; {self.algorithm} learns its "
                              "entropy (off_policy.ent_coef)")
         if self.algorithm != "ppo" and self.ppo.use_sde:
             raise ValueError(f"ppo.use_sde (gSDE exploration) is built for PPO here, not for {self.algorithm}")

@@ -78,6 +78,12 @@ _FOLLOW = _START + ("arm_action=object", "hand_pose_scale=1.0", "lifted_tracking
 # The curriculum plus a broad position term (exp(-10 |dp|), weight 1): objects lifted but not yet
 # following their reference (mug, stamp) are paid for closing a 10-30 cm gap, not only the last 1 cm.
 _LIGHT_COARSE = _LIGHT + ("coarse_tracking_scale=1.0",)
+# The shoulder's whole range: at a quarter of it (_START) the wrist cannot reach the demonstrated wrist pose
+# on any myodex14 task (worst frame 2-45 cm off; docs/learning.md "Fifth session"), so no policy could
+# track the lifted part of mug-drink3 or stamp-stamp1. The shoulder's initial noise is cut by the same
+# factor 4 (std 0.05), so the start stays as still as at a quarter of the range.
+_REACH = _LIGHT_COARSE + ("arm_action_scale=1.0",)
+_REACH_PPO = _HARDER_UPDATES + ("arm_log_std_init=-3.0",)
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("paper", "the paper's PPO and reward (TCDM where it is silent) on myodex's physics defaults"),
@@ -110,6 +116,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("shaped-light-coarse", "'shaped-light' plus a broad position-tracking term, exp(-10 |dp|) with weight 1, "
                                   "so following a long reference motion pays before the object is within 1 cm",
            env=_LIGHT_COARSE, ppo=_HARDER_UPDATES),
+    Recipe("shaped-reach", "'shaped-light-coarse' with the shoulder's whole range (arm_action_scale=1) and its initial "
+                           "exploration std cut to 0.05, as still at the start as a quarter of the range at 0.2",
+           env=_REACH, ppo=_REACH_PPO),
     Recipe("shaped-follow", "'shaped-harder' with the shoulder's action 0 carrying the hand along the reference "
                             "object motion (arm_action=object) instead of holding the pre-grasp; no reference-state init",
            env=_FOLLOW, ppo=_HARDER_UPDATES),

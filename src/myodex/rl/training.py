@@ -30,7 +30,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from myodex.env.backend import default_thread_count
 from myodex.env.vec_env import MyoDexVecEnv, assign_tasks
-from myodex.rl.algorithms import build_model, is_off_policy
+from myodex.rl.algorithms import build_model, is_off_policy, reset_log_std
 from myodex.rl.checkpoint import ObservationStats, read_checkpoint, save_checkpoint
 from myodex.rl.config import TrainConfig, log_std_ceiling, log_std_decay_start
 from myodex.rl.evaluation import EVAL_SEED_OFFSET, MODES, evaluate
@@ -131,8 +131,7 @@ def initialise_from_prior(model, env: VecNormalize, config: TrainConfig, run_roo
     if config.reset_log_std:
         if is_off_policy(config.algorithm):
             raise ValueError(f"reset_log_std is PPO's; {config.algorithm} learns its entropy")
-        with torch.no_grad():
-            model.policy.log_std.fill_(config.ppo.log_std_init)
+        reset_log_std(model, config.ppo)
 
 
 def _due(iteration: int, every: int) -> bool:
