@@ -235,6 +235,29 @@ def test_cli_eval_json_plot_and_render(trained_run, tmp_path, capsys):
     assert "missing.zip: no such checkpoint" in capsys.readouterr().err
 
 
+def test_render_and_synergies_use_the_evaluation_protocol_not_the_training_starts(tmp_path, capsys):
+    """A policy trained with reference-state init on every reset and a light object is rendered and
+    analysed from t = 0 at the pre-grasp with the real weight, as it is evaluated: render's episode
+    is evaluate's deterministic episode."""
+    from myodex.analysis.synergy import record_activations
+    from myodex.cli import main
+
+    env = dataclasses.replace(EnvConfig(), reference_init=1.0, init_qpos_noise=0.02, object_weight=0.2,
+                              object_weight_samples=10**6)
+    protocol = env.for_evaluation(0.01)
+    assert (protocol.reference_init, protocol.init_qpos_noise, protocol.object_weight, protocol.object_weight_samples,
+            protocol.object_position_noise) == (0.0, 0.0, 1.0, 0, 0.01)
+    train(_tiny(iterations=1, tasks="mouse-lift", env=env), tmp_path, progress=False)
+    policy = TrainedPolicy.load(tmp_path)
+    [evaluated] = evaluate(policy, resolve_tasks("mouse-lift"), episodes=1, modes=("deterministic",))
+    assert main(["render", str(tmp_path), "--task", "mouse-lift", "--out", str(tmp_path / "v.mp4"), "--json"]) == 0
+    rendered = json.loads(capsys.readouterr().out)
+    assert rendered["success"] == evaluated["success"] and rendered["episode_length"] == evaluated["episode_length"]
+    assert rendered["object_error"] == pytest.approx(evaluated["object_error"])
+    activations = record_activations(policy, get_task("mouse-lift"), rollouts=2)
+    assert activations.shape[1] == 2 * evaluated["episode_length"]  # whole episodes from t = 0, not RSI remainders
+
+
 @pytest.mark.slow
 def test_single_task_training_improves_the_return(tmp_path):
     """About 25 minutes on 2 cores: 60 paper-size iterations on one lift task."""

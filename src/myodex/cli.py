@@ -356,7 +356,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
     policy = TrainedPolicy.load(args.checkpoint)
     task = _single_task(args.task)
-    batch = TrackingBatch([task], apply_overrides(policy.train_config.env, args.env), seed=args.seed)
+    batch = TrackingBatch([task], apply_overrides(policy.train_config.env.for_evaluation(), args.env), seed=args.seed)
     rng = np.random.default_rng(args.seed)
     metrics, frames = _record(task, lambda obs: batch.step(policy.act(obs, not args.stochastic, rng)), batch, args.out)
     _print_episode(f"{task.name} ({policy.path.name}, {'stochastic' if args.stochastic else 'deterministic'})",

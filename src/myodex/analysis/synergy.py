@@ -41,7 +41,7 @@ def record_activations(policy: TrainedPolicy, task: Task, rollouts: int = 5, det
                        seed: int = 0) -> np.ndarray:
     """Muscle activations (39 x total steps) of ``rollouts`` full episodes, concatenated in time."""
     get_robot(policy.train_config.env.robot).require_myohand("the muscle synergy analysis")
-    batch = TrackingBatch([task] * rollouts, policy.train_config.env, seed=seed)
+    batch = TrackingBatch([task] * rollouts, policy.train_config.env.for_evaluation(), seed=seed)
     rng = np.random.default_rng([seed, 3])
     traces: list[list[np.ndarray]] = [[] for _ in range(rollouts)]
     for done in rollout(batch, lambda observation: batch.step(policy.act(observation, deterministic, rng))):

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -116,6 +116,14 @@ class EnvConfig:
         if self.object_weight_samples == 0:
             return self.object_weight
         return min(1.0, self.object_weight + (1.0 - self.object_weight) * samples / self.object_weight_samples)
+
+    def for_evaluation(self, object_position_noise: float = 0.0) -> "EnvConfig":
+        """The paper's protocol on this configuration: every episode from t = 0 exactly at the pre-grasp
+        (no reference-state init, no start-posture noise), the object at its full weight, observation
+        noise ``object_position_noise`` (m). Whatever a policy trained with, evaluation, rendering,
+        distillation data and synergies all act here."""
+        return replace(self, object_position_noise=object_position_noise, reference_init=0.0, init_qpos_noise=0.0,
+                       object_weight=1.0, object_weight_samples=0)
 
     def _check_position_controlled(self) -> None:
         """Options that exist only for the MyoHand's muscles, shoulder or demonstrated joints say so."""

@@ -51,10 +51,11 @@ class DistillResult:
 
 
 def collect(policy: TrainedPolicy, samples: int, num_envs: int, seed: int, progress=None) -> dict[str, np.ndarray]:
-    """``samples`` (observation, mean action) pairs from stochastic rollouts on the expert's tasks."""
+    """``samples`` (observation, mean action) pairs from stochastic rollouts on the expert's tasks, in the
+    evaluation protocol the student is measured in (``EnvConfig.for_evaluation``)."""
     tasks = resolve_tasks(policy.train_config.tasks)
     env_tasks = assign_tasks(tasks, max(num_envs, len(tasks)))
-    batch = TrackingBatch(env_tasks, policy.train_config.env, seed=seed)
+    batch = TrackingBatch(env_tasks, policy.train_config.env.for_evaluation(), seed=seed)
     rng = np.random.default_rng([seed, 2])
     steps = -(-samples // batch.num_envs)
     observations = np.empty((steps * batch.num_envs, batch.layout.size), dtype=np.float32)

@@ -3,7 +3,6 @@ single batch, so an evaluation of 14 tasks x 2 modes x 5 episodes costs one batc
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any, Sequence
 
 import numpy as np
@@ -45,11 +44,7 @@ def evaluate(
         raise ValueError(f"modes must be a non-empty subset of {MODES}, got {list(modes)}")
     if episodes < 1:
         raise ValueError("episodes must be >= 1")
-    config = env_config or policy.train_config.env
-    # Always the paper's protocol: from t = 0 exactly at the pre-grasp (no reference-state initialisation,
-    # no start-posture noise, whatever the policy trained with).
-    config = dataclasses.replace(config, object_position_noise=object_position_noise_mm / 1000.0, reference_init=0.0,
-                                 init_qpos_noise=0.0, object_weight=1.0, object_weight_samples=0)
+    config = (env_config or policy.train_config.env).for_evaluation(object_position_noise_mm / 1000.0)
     noiseless = config.object_position_noise == 0
     repeats = {mode: 1 if mode != "stochastic" and noiseless else episodes for mode in modes}
     slots = [(mode, task) for mode in modes for task in tasks for _ in range(repeats[mode])]
