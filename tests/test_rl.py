@@ -384,7 +384,10 @@ def test_ctrl_c_names_the_checkpoint_and_how_to_resume(tmp_path):
     command = [sys.executable, "-m", "myodex", "train", "--tasks", "mouse-lift", "--iterations", "40", "--num-envs", "4",
                "--run-dir", str(tmp_path), "--eval-every", "0", "--checkpoint-every", "1",
                "--ppo", "samples_per_iteration=32", "--ppo", "batch_size=32", "--ppo", "n_epochs=1", "--no-progress"]
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # SIGINT back to its default in the child: a test run started in the background by a non-interactive
+    # shell inherits SIGINT ignored, and Python then never turns it into KeyboardInterrupt.
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     run = RunDirectory(tmp_path)
     deadline = time.time() + 60
     while time.time() < deadline and not run.checkpoints():
