@@ -417,8 +417,11 @@ def test_lift_curriculum_lightens_only_its_own_batch():
     assert height_after_release(TrackingBatch([get_task("duck-lift")], EnvConfig(), seed=0)) < -0.02
     light.set_object_weight(1.0)
     assert height_after_release(light) < -0.02
+    shared = TrackingBatch([get_task("duck-lift")], EnvConfig(), seed=0)
+    shared.set_object_weight(1.0)  # the real weight already: nothing to change, no error
+    assert height_after_release(shared) < -0.02
     with pytest.raises(ValueError, match="shares its models"):
-        TrackingBatch([get_task("duck-lift")], EnvConfig(), seed=0).set_object_weight(0.5)
+        shared.set_object_weight(0.5)
     with pytest.raises(ValueError, match="gravity compensation"):
         TrackingBatch([get_task("duck-lift")], EnvConfig(object_weight=0.5, physics=myodex.physics.PhysicsConfig.myosuite()))
 

@@ -61,6 +61,7 @@ class TrackingBatch:
         self.robot = get_robot(self.config.robot)
         self.action_size = self.robot.action_size
         models = [physics.load_model(task.object, self.config.physics, self.robot.name) for task in self.env_tasks]
+        self._object_bodies: tuple[tuple[mujoco.MjModel, int], ...] = ()  # what set_object_weight changes
         if self.config.object_weight != 1.0:  # own copies: the loaded models are shared and read-only
             if min(m.ngravcomp for m in models) == 0:
                 raise ValueError("object_weight < 1 lightens the object by gravity compensation, which MuJoCo "
@@ -68,8 +69,8 @@ class TrackingBatch:
                                  "default); use that or object_weight=1")
             copies = {id(m): copy.deepcopy(m) for m in models}
             models = [copies[id(m)] for m in models]
-            # each copy once, with its object's body: what set_object_weight changes
-            self._object_bodies = {id(m): (m, m.body(t.object).id) for m, t in zip(models, self.env_tasks)}.values()
+            # each copy once, with its object's body
+            self._object_bodies = tuple({id(m): (m, m.body(t.object).id) for m, t in zip(models, self.env_tasks)}.values())
         self.backend = RolloutBackend(models, self.config.num_threads)
         if abs(self.backend.timestep * self.config.substeps - CONTROL_DT) > 1e-12:
             raise ValueError(f"substeps * timestep must equal the reference step of {CONTROL_DT} s")
@@ -220,7 +221,8 @@ class TrackingBatch:
             self.backend.set_state(env_ids[fell_back], pregrasp[fell_back])
 
     def set_object_weight(self, fraction: float) -> None:
-        """Let gravity act on ``fraction`` of each object's weight (the lift curriculum; 1: the task)."""
+        """Let gravity act on ``fraction`` of each object's weight (the lift curriculum; 1: the task, a no-op
+        on a batch that shares its models, whose objects have their full weight)."""
         if fraction != 1.0 and self.config.object_weight == 1.0:
             raise ValueError("this batch shares its models (object_weight=1): make it with object_weight < 1 "
                              "to lighten its objects")

@@ -78,10 +78,10 @@ _FOLLOW = _START + ("arm_action=object", "hand_pose_scale=1.0", "lifted_tracking
 # The curriculum plus a broad position term (exp(-10 |dp|), weight 1): objects lifted but not yet
 # following their reference (mug, stamp) are paid for closing a 10-30 cm gap, not only the last 1 cm.
 _LIGHT_COARSE = _LIGHT + ("coarse_tracking_scale=1.0",)
-# The shoulder's whole range: at a quarter of it (_START) the wrist cannot reach the demonstrated wrist pose
-# on any myodex14 task (worst frame 2-45 cm off; docs/learning.md "Fifth session"), so no policy could
-# track the lifted part of mug-drink3 or stamp-stamp1. The shoulder's initial noise is cut by the same
-# factor 4 (std 0.05), so the start stays as still as at a quarter of the range.
+# The shoulder's whole range: at a quarter of it (_START) the demonstrated grasp cannot carry the object
+# within 1 cm of the reference on enough frames for S 0.8 on 11 of the 14 myodex14 tasks (mug-drink3: at
+# most 0.64, up to 27 cm short; benchmarks/arm_reach.py, docs/learning.md "Fifth session"). The shoulder's
+# initial noise is cut by the same factor 4 (std 0.05), so the start stays as still as at a quarter of the range.
 _REACH = _LIGHT_COARSE + ("arm_action_scale=1.0",)
 _REACH_PPO = _HARDER_UPDATES + ("arm_log_std_init=-3.0",)
 
