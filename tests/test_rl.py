@@ -390,7 +390,8 @@ def test_ctrl_c_names_the_checkpoint_and_how_to_resume(tmp_path):
                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     run = RunDirectory(tmp_path)
     deadline = time.time() + 60
-    while time.time() < deadline and not run.checkpoints():
+    # Wait for the pointer, not the zip: a checkpoint counts once latest.json names it (the zip lands first).
+    while time.time() < deadline and run.latest_checkpoint() is None:
         time.sleep(0.05)
     process.send_signal(signal.SIGINT)
     _, err = process.communicate(timeout=60)
