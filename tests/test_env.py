@@ -222,20 +222,22 @@ def test_lift_metrics_tell_lifting_from_holding_still():
 
 def test_shaping_terms_weighted_in_one_place():
     config = RewardConfig(lifted_tracking_scale=2.0, proximity_scale=0.5, proximity_sharpness=40.0,
-                          hand_pose_scale=3.0, hand_pose_sharpness=5.0, coarse_tracking_scale=1.5)
+                          hand_pose_scale=3.0, hand_pose_sharpness=5.0, coarse_tracking_scale=1.5,
+                          coarse_hand_pose_scale=0.5, coarse_hand_pose_sharpness=1.0)
     assert config.scales()["hand_pose"] == 3.0 and set(config.scales()) == {
-        "tracking", "lift", "effort", "lifted_tracking", "proximity", "hand_pose", "coarse_tracking"}
+        "tracking", "lift", "effort", "lifted_tracking", "proximity", "hand_pose", "coarse_tracking", "coarse_hand_pose"}
     terms = reward_terms(
         config, position_error=np.array([0.0, 0.1]), orientation_error=np.zeros(2),
         object_height=np.zeros(2), target_height=np.array([0.05, 0.0]), lift_threshold=np.full(2, 0.02),
         muscle_activation=np.zeros((2, 39)), hand_object_distance=np.array([0.0, 0.05]),
-        hand_pose_error=np.array([0.0, 0.2]),
+        hand_pose_error=np.array([0.0, 0.2]), hand_distance=np.array([0.0, 3.0]),
     )
     np.testing.assert_allclose(terms["lifted_tracking"], [2.0, 0.0])  # only where the reference is up
     np.testing.assert_allclose(terms["coarse_tracking"], [1.5, 1.5 * np.exp(-1.0)])  # 10 cm off: still 0.37
     assert terms["tracking"][1] < 0.01  # where the paper's term is ~0
     np.testing.assert_allclose(terms["proximity"], [0.5, 0.5 * np.exp(-2.0)])
     np.testing.assert_allclose(terms["hand_pose"], [3.0, 3.0 * np.exp(-1.0)])
+    np.testing.assert_allclose(terms["coarse_hand_pose"], [0.5, 0.5 * np.exp(-3.0)])  # 3 rad off: still 0.05
     off = reward_terms(RewardConfig(), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), np.full(2, 0.02),
                        np.zeros((2, 39)))  # shaping off: no inputs needed
     assert not off["hand_pose"].any() and not off["proximity"].any()
@@ -247,6 +249,24 @@ def test_hand_pose_term_rewards_following_the_demonstrated_hand():
     batch.backend.qpos[0, :29] = task.reference.hand_qpos_at(0.02)  # where the demonstration is at step 1
     result = batch.step_kinematic()
     assert result.terms["hand_pose"][0] == pytest.approx(1.0, abs=1e-6)
+
+
+def test_coarse_hand_pose_term_aims_at_the_reachable_demonstrated_hand():
+    task = get_task("stamp-stamp1")
+    batch = TrackingBatch([task] * 3, EnvConfig(reward=RewardConfig(hand_pose_scale=1.0, coarse_hand_pose_scale=1.0)))
+    step = 40  # a scored frame where the demonstrated hand leaves its joint ranges
+    demonstrated = task.reference.hand_qpos_at(step * 0.02)
+    reachable = np.clip(demonstrated, *batch._hand_range.T)
+    assert np.linalg.norm((demonstrated - reachable)[6:]) > 0.1
+    batch.step_count[:] = step - 1
+    batch.backend.qpos[:, :29] = [demonstrated, reachable, reachable]
+    batch.backend.qpos[2, :6] += 0.05  # the arm elsewhere: the term measures the hand's joints only
+    terms = batch.step_kinematic().terms
+    np.testing.assert_allclose(terms["coarse_hand_pose"][1:], 1.0, atol=1e-6)
+    assert terms["coarse_hand_pose"][0] < 0.95 and terms["hand_pose"][0] == pytest.approx(1.0, abs=1e-6)
+    pregrasp = TrackingBatch([task], EnvConfig(reward=RewardConfig(coarse_hand_pose_scale=1.0)))
+    pregrasp.step_count[:] = step - 1
+    assert 0.01 < pregrasp.step_kinematic().terms["coarse_hand_pose"][0] < 0.2  # the grasp ~3 rad away, still paid
 
 
 def test_reference_state_initialisation_starts_on_the_reference():

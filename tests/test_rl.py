@@ -649,6 +649,9 @@ def test_shoulder_noise_starts_at_its_own_std_and_survives_resume_and_reset(tmp_
     assert (model.policy.log_std[:, :6] == -3.0).all() and (model.policy.log_std[:, 6:] == -1.6).all()
     reach = get_recipe("shaped-reach")
     assert reach.env_config().arm_action_scale == 1.0 and reach.ppo_config().arm_log_std_init == -3.0
+    grasp = get_recipe("shaped-grasp")
+    assert grasp.env_config() == dataclasses.replace(reach.env_config(), reward=dataclasses.replace(
+        reach.env_config().reward, coarse_hand_pose_scale=1.0)) and grasp.ppo_config() == reach.ppo_config()
 
 
 def test_lift_curriculum_raises_the_object_weight_and_evaluation_uses_the_real_one(tmp_path):

@@ -31,12 +31,19 @@ class RewardConfig:
     # exp(-50 |dp|) is 0.007, so following a long, fast reference motion pays before it is within 1 cm.
     coarse_tracking_scale: float = 0.0
     coarse_position_sharpness: float = 10.0  # 1/m
+    # A broad hand-pose term: exp(-k |q_hand - q_demonstrated(t)|), the Euclidean distance over the hand's
+    # joints (not the arm's). From the pre-grasp the demonstrated grasp is 1.3-3 rad away, where the
+    # squared term above pays 1e-4 to 1e-20; with k = 1/rad this one pays 0.05-0.27 and its slope guides
+    # the fingers all the way into the grasp.
+    coarse_hand_pose_scale: float = 0.0
+    coarse_hand_pose_sharpness: float = 1.0  # 1/rad
 
     def scales(self) -> dict[str, float]:
         """Each reward term's weight, by term name (applied in one place: ``reward.reward_terms``)."""
         return {"tracking": self.tracking_scale, "lift": self.lift_scale, "effort": self.effort_scale,
                 "lifted_tracking": self.lifted_tracking_scale, "proximity": self.proximity_scale,
-                "hand_pose": self.hand_pose_scale, "coarse_tracking": self.coarse_tracking_scale}
+                "hand_pose": self.hand_pose_scale, "coarse_tracking": self.coarse_tracking_scale,
+                "coarse_hand_pose": self.coarse_hand_pose_scale}
 
 
 @dataclass(frozen=True)
@@ -134,6 +141,7 @@ class EnvConfig:
             "reset='approach'": self.reset == "approach",
             "reference_init (demonstrated MyoHand joints)": self.reference_init > 0,
             "hand_pose_scale (demonstrated MyoHand joints)": self.reward.hand_pose_scale != 0,
+            "coarse_hand_pose_scale (demonstrated MyoHand joints)": self.reward.coarse_hand_pose_scale != 0,
         }
         for what, used in myohand_only.items():
             if used:

@@ -17,7 +17,8 @@ def reward_terms(
     lift_threshold: np.ndarray,  # (N,) initial object height + lift_height
     muscle_activation: np.ndarray,  # (N, 39) in [0, 1]; (N, 0) for a robot without muscles (no effort term)
     hand_object_distance: np.ndarray | None = None,  # (N,) m, object COM to wrist
-    hand_pose_error: np.ndarray | None = None,  # (N,) rad^2, |q_hand - q_demonstrated(t)|^2
+    hand_pose_error: np.ndarray | None = None,  # (N,) rad^2, |q_robot - q_demonstrated(t)|^2 (arm and hand)
+    hand_distance: np.ndarray | None = None,  # (N,) rad, |q_hand - q_demonstrated(t)| (the hand's joints only)
 ) -> dict[str, np.ndarray]:
     """Weighted terms; the reward is their sum. Terms with scale 0 are not computed (returned as 0)."""
     scales = config.scales()
@@ -33,5 +34,6 @@ def reward_terms(
         "proximity": lambda: np.exp(-config.proximity_sharpness * hand_object_distance),
         "hand_pose": lambda: np.exp(-config.hand_pose_sharpness * hand_pose_error),
         "coarse_tracking": lambda: np.exp(-config.coarse_position_sharpness * position_error),
+        "coarse_hand_pose": lambda: np.exp(-config.coarse_hand_pose_sharpness * hand_distance),
     }
     return {name: scales[name] * term() if scales[name] else zero.copy() for name, term in unscaled.items()}

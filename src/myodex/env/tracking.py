@@ -139,7 +139,13 @@ class TrackingBatch:
             init_qpos.append(self.robot.pregrasp(task.name, self.config))
             lift.append(ref.init_object_pos[2] + self.config.reward.lift_height)
         self._target_pos, self._target_quat = np.array(pos), np.array(quat)
-        self._reference_hand = np.array(hand)  # (tasks, steps, 29) demonstrated MyoHand joints (reference `robot`)
+        # (tasks, steps, 29) demonstrated MyoHand joints (reference `robot`; only MyoHand features use them), as
+        # given (myosuite's pose term) and clipped into the joint ranges: on the scored frames the references
+        # exceed them by a median 0.6-1.2 rad (norm over the hand), which no hand here can reach, so the
+        # reference states and the coarse hand-pose term use the reachable posture.
+        self._demonstrated_hand = np.array(hand)
+        self._reachable_hand = (np.clip(self._demonstrated_hand, *self._hand_range.T) if self.robot.muscles
+                                else self._demonstrated_hand)
         self.horizon = horizons[self.task_index]
         self._init_qpos = np.array(init_qpos)[self.task_index]
         self._lift_threshold = np.array(lift)[self.task_index]
@@ -173,7 +179,7 @@ class TrackingBatch:
                     start[k] = self._rngs[i].integers(1, self.horizon[i])
             chosen = np.flatnonzero(start)
             tasks, steps = self.task_index[env_ids[chosen]], start[chosen]
-            qpos[chosen, :self.robot.robot_dofs] = np.clip(self._reference_hand[tasks, steps], *self._hand_range.T)
+            qpos[chosen, :self.robot.robot_dofs] = self._reachable_hand[tasks, steps]
             qpos[chosen, self._object_qpos] = np.concatenate(
                 [self._target_pos[tasks, steps], rotations.to_intrinsic_xyz(self._target_quat[tasks, steps])], axis=1)
         if self.config.init_qpos_noise > 0:
@@ -371,14 +377,17 @@ class TrackingBatch:
         tgt_pos, tgt_quat = self.target_pose(self.step_count)
         position_error = np.linalg.norm(object_pos - tgt_pos, axis=1)
         orientation_error = rotations.angle_between(object_quat, tgt_quat)
-        hand_pose_error = None
-        if self.config.reward.hand_pose_scale:
-            reference = self._reference_hand[self.task_index, np.minimum(self.step_count, self._reference_hand.shape[1] - 1)]
-            hand_pose_error = np.sum(np.square(self.backend.qpos[:, :self.robot.robot_dofs] - reference), axis=1)
+        hand_pose_error = hand_distance = None
+        if self.config.reward.hand_pose_scale or self.config.reward.coarse_hand_pose_scale:
+            step = np.minimum(self.step_count, self._demonstrated_hand.shape[1] - 1)
+            qpos = self.backend.qpos[:, :self.robot.robot_dofs]
+            hand_pose_error = np.sum(np.square(qpos - self._demonstrated_hand[self.task_index, step]), axis=1)
+            hand_distance = np.linalg.norm((qpos - self._reachable_hand[self.task_index, step])[:, self.robot.arm_dofs:], axis=1)
         terms = reward_terms(
             self.config.reward, position_error, orientation_error, object_pos[:, 2], tgt_pos[:, 2],
             self._lift_threshold, self._muscle_activation(),
             hand_object_distance=np.linalg.norm(hand_to_object, axis=1), hand_pose_error=hand_pose_error,
+            hand_distance=hand_distance,
         )
         reward = sum(terms.values())
         reward[failed] = 0.0

@@ -84,6 +84,10 @@ _LIGHT_COARSE = _LIGHT + ("coarse_tracking_scale=1.0",)
 # initial noise is cut by the same factor 4 (std 0.05), so the start stays as still as at a quarter of the range.
 _REACH = _LIGHT_COARSE + ("arm_action_scale=1.0",)
 _REACH_PPO = _HARDER_UPDATES + ("arm_log_std_init=-3.0",)
+# A grip to aim for: the demonstrated hand (clipped into the joint ranges) is 2.3-3.2 rad from the pre-grasp
+# on stamp-stamp1, cup-drink1 and hammer-use1, where the squared hand-pose term pays nothing; exp(-|dq|)
+# pays 0.04-0.10 there and 1 in the grasp (docs/learning.md, "Sixth session").
+_GRASP = _REACH + ("coarse_hand_pose_scale=1.0",)
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("paper", "the paper's PPO and reward (TCDM where it is silent) on myodex's physics defaults"),
@@ -119,6 +123,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("shaped-reach", "'shaped-light-coarse' with the shoulder's whole range (arm_action_scale=1) and its initial "
                            "exploration std cut to 0.05, as still at the start as a quarter of the range at 0.2",
            env=_REACH, ppo=_REACH_PPO),
+    Recipe("shaped-grasp", "'shaped-reach' plus a broad hand-pose term, exp(-|q_hand - q_demonstrated(t)|) with "
+                           "weight 1, toward the demonstrated grasp clipped into the joint ranges",
+           env=_GRASP, ppo=_REACH_PPO),
     Recipe("shaped-follow", "'shaped-harder' with the shoulder's action 0 carrying the hand along the reference "
                             "object motion (arm_action=object) instead of holding the pre-grasp; no reference-state init",
            env=_FOLLOW, ppo=_HARDER_UPDATES),
