@@ -141,7 +141,7 @@ class TrackingBatch:
         self._target_pos, self._target_quat = np.array(pos), np.array(quat)
         # (tasks, steps, 29) demonstrated MyoHand joints (reference `robot`; only MyoHand features use them), as
         # given (myosuite's pose term) and clipped into the joint ranges: on the scored frames the references
-        # exceed them by a median 0.6-1.2 rad (norm over the hand), which no hand here can reach, so the
+        # exceed them by a median 0.3-1.3 rad (norm over the hand), which no hand here can reach, so the
         # reference states and the coarse hand-pose term use the reachable posture.
         self._demonstrated_hand = np.array(hand)
         self._reachable_hand = (np.clip(self._demonstrated_hand, *self._hand_range.T) if self.robot.muscles
