@@ -167,7 +167,7 @@ def test_bad_inputs_raise_clear_errors():
     with pytest.raises(ValueError, match=r"robot must be one of \['adroit', 'myohand'\]"):
         EnvConfig(robot="shadow")
     for option, value in (("muscle_action", "hold"), ("observe_activations", True), ("reference_init", 0.5),
-                          ("hand_pose_scale", 1.0), ("coarse_hand_pose_scale", 1.0), ("reset", "approach"),
+                          ("hand_pose_scale", 1.0), ("coarse_hand_pose_scale", 1.0), ("grasp_init", 0.25), ("reset", "approach"),
                           ("arm_action_scale", 0.5)):
         with pytest.raises(ValueError, match="needs the MyoHand"):
             myodex.make_env("duck-lift", robot="adroit", **{option: value})

@@ -269,6 +269,29 @@ def test_coarse_hand_pose_term_aims_at_the_reachable_demonstrated_hand():
     assert 0.01 < pregrasp.step_kinematic().terms["coarse_hand_pose"][0] < 0.2  # the grasp ~3 rad away, still paid
 
 
+def test_grasp_init_starts_at_t0_part_of_the_way_to_the_demonstrated_grasp():
+    from myodex.env.muscle_hold import GRASP_START_LEVELS, grasp_starts
+
+    task = get_task("stamp-stamp1")
+    starts = grasp_starts(task.name, EnvConfig().physics, "repaired")
+    pregrasp = TrackingBatch([task], EnvConfig())._init_qpos[0]
+    assert starts.shape == (len(GRASP_START_LEVELS), pregrasp.size)
+    to_grasp = [np.linalg.norm((posture - starts[-1])[:29]) for posture in (pregrasp, *starts)]
+    assert all(a > b for a, b in zip(to_grasp, to_grasp[1:])) and to_grasp[0] > 1.0  # each level nearer the grasp
+    np.testing.assert_allclose(starts[:, 29:], np.broadcast_to(pregrasp[29:], starts[:, 29:].shape))  # object at rest
+    batch = TrackingBatch([task] * 8, EnvConfig(grasp_init=1.0), seed=0)
+    assert not batch.step_count.any()
+    nearest = np.array([np.linalg.norm(starts - qpos, axis=1).min() for qpos in batch.backend.qpos])
+    assert nearest.max() < 1e-9 and len({tuple(q) for q in batch.backend.qpos.round(9)}) > 1
+    mixed = TrackingBatch([task] * 64, EnvConfig(reference_init=0.5, grasp_init=0.25), seed=1)
+    at_zero = mixed.step_count == 0
+    near = np.array([np.linalg.norm(starts - q, axis=1).min() < 1e-9 for q in mixed.backend.qpos])
+    assert 0.3 < 1 - at_zero.mean() < 0.7 and 0.1 < near.mean() < 0.4 and not (near & ~at_zero).any()
+    assert EnvConfig(reference_init=0.5, grasp_init=0.25).for_evaluation().grasp_init == 0.0
+    with pytest.raises(ValueError, match="grasp_init"):
+        EnvConfig(reference_init=0.8, grasp_init=0.3)
+
+
 def test_reference_state_initialisation_starts_on_the_reference():
     task = get_task("duck-lift")
     batch = TrackingBatch([task] * 6, EnvConfig(reference_init=1.0), seed=3)

@@ -72,6 +72,10 @@ class EnvConfig:
     approach_lift: float = 0.05  # m the rest posture's shoulder is raised above the pre-grasp
     init_qpos_noise: float = 0.0  # uniform noise (rad or m) on the hand joints at reset, seeded
     reference_init: float = 0.0  # fraction of resets at a random reference step (RSI); evaluation uses 0
+    # Fraction of resets (training only) at t = 0 with the hand part of the way from the pre-grasp to the
+    # demonstrated grasp of the first lifted frame (env/muscle_hold.grasp_starts): the solved tasks start
+    # at their grasp, stamp and cup 2.3-2.9 rad from it (benchmarks/demonstrated_grasp.py).
+    grasp_init: float = 0.0
     # Lift curriculum (training only; every evaluation uses the real weight): gravity acts on this fraction
     # of the object's weight (MuJoCo gravcomp on the object body), rising linearly to 1 over
     # object_weight_samples training samples (0: stays at object_weight). A light object follows a weak grip.
@@ -110,6 +114,8 @@ class EnvConfig:
             raise ValueError("target_lookahead must be a non-empty tuple of non-negative step offsets")
         if not 0.0 <= self.reference_init <= 1.0:
             raise ValueError("reference_init is a fraction of resets and must be in [0, 1]")
+        if self.grasp_init < 0 or self.reference_init + self.grasp_init > 1:
+            raise ValueError("grasp_init is a fraction of resets: >= 0, and reference_init + grasp_init at most 1")
         if not 0.0 <= self.object_weight <= 1.0 or self.object_weight_samples < 0:
             raise ValueError("object_weight is a fraction of the object's weight in [0, 1] and "
                              "object_weight_samples a number of training samples >= 0")
@@ -129,7 +135,8 @@ class EnvConfig:
         (no reference-state init, no start-posture noise), the object at its full weight, observation
         noise ``object_position_noise`` (m). Whatever a policy trained with, evaluation, rendering,
         distillation data and synergies all act here."""
-        return replace(self, object_position_noise=object_position_noise, reference_init=0.0, init_qpos_noise=0.0,
+        return replace(self, object_position_noise=object_position_noise, reference_init=0.0, grasp_init=0.0,
+                       init_qpos_noise=0.0,
                        object_weight=1.0, object_weight_samples=0)
 
     def _check_position_controlled(self) -> None:
@@ -140,6 +147,7 @@ class EnvConfig:
             "arm_action_scale": self.arm_action_scale != 1.0, "arm_action='object'": self.arm_action != "pregrasp",
             "reset='approach'": self.reset == "approach",
             "reference_init (demonstrated MyoHand joints)": self.reference_init > 0,
+            "grasp_init (demonstrated MyoHand joints)": self.grasp_init > 0,
             "hand_pose_scale (demonstrated MyoHand joints)": self.reward.hand_pose_scale != 0,
             "coarse_hand_pose_scale (demonstrated MyoHand joints)": self.reward.coarse_hand_pose_scale != 0,
         }

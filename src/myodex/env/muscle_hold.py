@@ -102,6 +102,36 @@ def repaired_pregrasp(task_name: str, physics, mode: str = "repaired") -> np.nda
                           model.body(task.object).id, object_only=hand_only)
 
 
+GRASP_START_LEVELS = (0.25, 0.5, 0.75, 1.0)  # fractions of the way from the pre-grasp to the demonstrated grasp
+RESTING_TOLERANCE = 0.005  # m: the reference object still rests while it is this close to its start
+
+
+@functools.cache
+def grasp_starts(task_name: str, physics, pregrasp: str) -> np.ndarray:
+    """(levels, nq) start postures between the task's pre-grasp and its demonstrated grasp, one per
+    ``GRASP_START_LEVELS``: arm and hand moved that fraction of the way to the demonstrated posture
+    (clipped into the ranges) of the last reference frame on which the object still rests, then out of
+    the object (``repair_posture``; the object stays at rest). Demonstrated there, the fingers sit
+    7-26 mm inside the object (a kinematic squeeze); repaired, they touch it."""
+    from myodex import physics as scene
+    from myodex.tasks import CONTROL_DT, get_task
+
+    task = get_task(task_name)
+    model = scene.load_model(task.object, physics)
+    start = start_pregrasp(task_name, physics, pregrasp)
+    times = np.arange(1, task.horizon + 1) * CONTROL_DT
+    moved = np.linalg.norm(task.reference.object_pose_at(times)[0] - task.reference.init_object_pos, axis=1)
+    resting = int(np.argmax(moved > RESTING_TOLERANCE)) if (moved > RESTING_TOLERANCE).any() else task.horizon
+    robot = slice(0, HAND_DOF)
+    grasp = np.clip(task.reference.hand_qpos_at(max(resting, 1) * CONTROL_DT), *model.jnt_range[:HAND_DOF].T)
+    postures = []
+    for level in GRASP_START_LEVELS:
+        qpos = start.copy()
+        qpos[robot] = start[robot] + level * (grasp - start[robot])
+        postures.append(repair_posture(model, qpos, robot, model.body(task.object).id, object_only=True))
+    return np.array(postures)
+
+
 PENETRATION_TOLERANCE = 0.001  # m of hand-object penetration a repaired pre-grasp may keep
 REPAIR_DAMPING = 1e-4  # m^2, damped least squares
 MAX_REPAIR_STEP = 0.05  # rad

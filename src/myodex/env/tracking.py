@@ -20,7 +20,7 @@ from myodex import physics, rotations
 from myodex.env.backend import RolloutBackend
 from myodex.env.config import EnvConfig
 from myodex.env.kinematics import BodyKinematics, object_following_arm
-from myodex.env.muscle_hold import task_hold_activations
+from myodex.env.muscle_hold import GRASP_START_LEVELS, grasp_starts, task_hold_activations
 from myodex.env.observation import NUM_ARM, ObservationLayout, build_observation
 from myodex.env.reward import reward_terms
 from myodex.robots import ARM_ROOT_JOINT, ROBOTS, get_robot
@@ -157,6 +157,9 @@ class TrackingBatch:
         lifted &= np.arange(1, self._target_pos.shape[1])[None] <= horizons[:, None]
         self._lifted_frames = lifted.sum(axis=1)[self.task_index]
         self._lookahead = np.array(self.config.target_lookahead)
+        if self.config.grasp_init > 0:  # (tasks, levels, nq)
+            self._grasp_starts = np.array([grasp_starts(t.name, self.config.physics, self.config.pregrasp)
+                                           for t in self.unique_tasks])
         if self.config.arm_action == "object":  # (tasks, steps, 6) shoulder targets at action 0
             model = self.backend.models[0]
             arm = [object_following_arm(model, model.joint(ARM_ROOT_JOINT).id, start[:NUM_ARM], p + self._object_rest, q)
@@ -169,7 +172,8 @@ class TrackingBatch:
 
         With ``reference_init`` > 0, that fraction of resets starts instead at a random reference step
         t (reference-state initialisation): object on its reference pose at t, hand at the demonstrated
-        posture of t (clipped to the joint ranges), at rest."""
+        posture of t (clipped to the joint ranges), at rest. With ``grasp_init`` > 0, that fraction starts
+        at t = 0 with the hand part of the way to the demonstrated grasp (``muscle_hold.grasp_starts``)."""
         env_ids = np.asarray(env_ids, dtype=int)
         qpos = self._init_qpos[env_ids].copy()
         start = np.zeros(len(env_ids), dtype=int)
@@ -182,13 +186,20 @@ class TrackingBatch:
             qpos[chosen, :self.robot.robot_dofs] = self._reachable_hand[tasks, steps]
             qpos[chosen, self._object_qpos] = np.concatenate(
                 [self._target_pos[tasks, steps], rotations.to_intrinsic_xyz(self._target_quat[tasks, steps])], axis=1)
+        near_grasp = np.zeros(len(env_ids), dtype=bool)
+        if self.config.grasp_init > 0:  # drawn among the resets RSI left at t = 0, so the overall fraction holds
+            given_pregrasp = self.config.grasp_init / (1.0 - self.config.reference_init)
+            for k, i in enumerate(env_ids):
+                if start[k] == 0 and self._rngs[i].random() < given_pregrasp:
+                    near_grasp[k] = True
+                    qpos[k] = self._grasp_starts[self.task_index[i], self._rngs[i].integers(len(GRASP_START_LEVELS))]
         if self.config.init_qpos_noise > 0:
             dofs = self.robot.robot_dofs
             noise = np.array([self._rngs[i].uniform(-1, 1, dofs) for i in env_ids]).reshape(len(env_ids), dofs)
             qpos[:, :dofs] = np.clip(qpos[:, :dofs] + self.config.init_qpos_noise * noise, *self._hand_range.T)
         self.backend.set_state(env_ids, qpos)
         if self.config.reset == "approach":
-            at_start = start == 0
+            at_start = (start == 0) & ~near_grasp
             order = np.argsort(env_ids[at_start])
             self._approach(env_ids[at_start][order], qpos[at_start][order])
         self.step_count[env_ids] = start

@@ -88,6 +88,11 @@ _REACH_PPO = _HARDER_UPDATES + ("arm_log_std_init=-3.0",)
 # on stamp-stamp1, cup-drink1 and hammer-use1, where the squared hand-pose term pays nothing; exp(-|dq|)
 # pays 0.04-0.10 there and 1 in the grasp (docs/learning.md, "Sixth session").
 _GRASP = _REACH + ("coarse_hand_pose_scale=1.0",)
+# Starts near the grasp: the solved tasks' pre-grasps already hold their objects (the fingers around the duck,
+# in the mug's handle); stamp-stamp1 starts with the hand flat above the knob. A quarter of the resets start
+# at t = 0 a quarter, half, three quarters or all of the way to the demonstrated grasp of the last resting
+# frame (moved out of the object), so closing the hand is learned in steps (evaluation: the pre-grasp).
+_GRASP_INIT = _REACH + ("grasp_init=0.25",)
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("paper", "the paper's PPO and reward (TCDM where it is silent) on myodex's physics defaults"),
@@ -126,6 +131,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("shaped-grasp", "'shaped-reach' plus a broad hand-pose term, exp(-|q_hand - q_demonstrated(t)|) with "
                            "weight 1, toward the demonstrated grasp clipped into the joint ranges",
            env=_GRASP, ppo=_REACH_PPO),
+    Recipe("shaped-grasp-init", "'shaped-reach' with a quarter of the resets at t = 0 part of the way from the "
+                                "pre-grasp to the demonstrated grasp of the last resting frame (out of the object)",
+           env=_GRASP_INIT, ppo=_REACH_PPO),
     Recipe("shaped-follow", "'shaped-harder' with the shoulder's action 0 carrying the hand along the reference "
                             "object motion (arm_action=object) instead of holding the pre-grasp; no reference-state init",
            env=_FOLLOW, ppo=_HARDER_UPDATES),
