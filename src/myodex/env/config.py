@@ -32,9 +32,10 @@ class RewardConfig:
     coarse_tracking_scale: float = 0.0
     coarse_position_sharpness: float = 10.0  # 1/m
     # A broad hand-pose term: exp(-k |q_hand - q_demonstrated(t)|), the Euclidean distance over the hand's
-    # joints (not the arm's). From the pre-grasp the demonstrated grasp is 1.3-3 rad away, where the
-    # squared term above pays 1e-4 to 1e-20; with k = 1/rad this one pays 0.05-0.27 and its slope guides
-    # the fingers all the way into the grasp.
+    # joints (not the arm's) to the demonstration clipped into the joint ranges. From the pre-grasp that is
+    # a median 0.5-3.2 rad away (benchmarks/demonstrated_grasp.py), where the squared term above pays 2e-4
+    # to 1e-36; with k = 1/rad this one pays 0.04-0.60 (it did not close the hand on stamp-stamp1:
+    # docs/learning.md, "Sixth session").
     coarse_hand_pose_scale: float = 0.0
     coarse_hand_pose_sharpness: float = 1.0  # 1/rad
 
@@ -72,9 +73,9 @@ class EnvConfig:
     approach_lift: float = 0.05  # m the rest posture's shoulder is raised above the pre-grasp
     init_qpos_noise: float = 0.0  # uniform noise (rad or m) on the hand joints at reset, seeded
     reference_init: float = 0.0  # fraction of resets at a random reference step (RSI); evaluation uses 0
-    # Fraction of resets (training only) at t = 0 with the hand part of the way from the pre-grasp to the
-    # demonstrated grasp of the first lifted frame (env/muscle_hold.grasp_starts): the solved tasks start
-    # at their grasp, stamp and cup 2.3-2.9 rad from it (benchmarks/demonstrated_grasp.py).
+    # Fraction of resets (training only) at t = 0 with arm and hand part of the way from the pre-grasp to the
+    # demonstrated posture of the last resting frame, out of the object (env/muscle_hold.grasp_starts): the
+    # solved tasks start at their grasp, stamp and cup 2.3-2.9 rad from it (benchmarks/demonstrated_grasp.py).
     grasp_init: float = 0.0
     # Lift curriculum (training only; every evaluation uses the real weight): gravity acts on this fraction
     # of the object's weight (MuJoCo gravcomp on the object body), rising linearly to 1 over

@@ -173,7 +173,7 @@ class TrackingBatch:
         With ``reference_init`` > 0, that fraction of resets starts instead at a random reference step
         t (reference-state initialisation): object on its reference pose at t, hand at the demonstrated
         posture of t (clipped to the joint ranges), at rest. With ``grasp_init`` > 0, that fraction starts
-        at t = 0 with the hand part of the way to the demonstrated grasp (``muscle_hold.grasp_starts``)."""
+        at t = 0 with arm and hand part of the way to the demonstrated grasp (``muscle_hold.grasp_starts``)."""
         env_ids = np.asarray(env_ids, dtype=int)
         qpos = self._init_qpos[env_ids].copy()
         start = np.zeros(len(env_ids), dtype=int)
