@@ -25,15 +25,20 @@ from myodex.tasks import resolve_tasks
 from myodex.tasks.registry import CONTROL_DT
 
 
+def joint_range(batch: TrackingBatch) -> np.ndarray:
+    """(29, 2) arm and hand joint ranges of the batch's scene."""
+    return batch.backend.models[0].jnt_range[:batch.robot.robot_dofs]
+
+
 def grasp_distances(batch: TrackingBatch, task) -> dict[str, float]:
     """Medians over the scored frames 1..horizon (see the module docstring)."""
     reward = RewardConfig()
-    joint_range = batch.backend.models[0].jnt_range[:batch.robot.robot_dofs]
+    ranges = joint_range(batch)
     pregrasp = batch.robot.pregrasp(task.name, batch.config)[:batch.robot.robot_dofs]
     demonstrated = task.reference.hand_qpos_at(np.arange(1, task.horizon + 1) * CONTROL_DT)
-    reachable = np.clip(demonstrated, *joint_range.T)
+    reachable = np.clip(demonstrated, *ranges.T)
     hand = slice(NUM_ARM, None)
-    at_limit = np.isclose(reachable, joint_range[:, 0]) | np.isclose(reachable, joint_range[:, 1])
+    at_limit = np.isclose(reachable, ranges[:, 0]) | np.isclose(reachable, ranges[:, 1])
     given = np.linalg.norm((demonstrated - pregrasp)[:, hand], axis=1)
     clipped = np.linalg.norm((reachable - pregrasp)[:, hand], axis=1)
     return {
@@ -64,8 +69,7 @@ def render_pairs(tasks, config: EnvConfig, path: str) -> None:
         renderer = EpisodeRenderer(task, config.physics, 300, 240)
         start = renderer.frame(batch.backend.qpos[0].copy(), target_pos[0], target_quat[0])
         grasp = batch.backend.qpos[0].copy()
-        joint_range = batch.backend.models[0].jnt_range[:batch.robot.robot_dofs]
-        grasp[:batch.robot.robot_dofs] = np.clip(task.reference.hand_qpos_at(step * CONTROL_DT), *joint_range.T)
+        grasp[:batch.robot.robot_dofs] = np.clip(task.reference.hand_qpos_at(step * CONTROL_DT), *joint_range(batch).T)
         grasp[batch.robot.robot_dofs:] = np.concatenate([target_pos[0], rotations.to_intrinsic_xyz(target_quat)[0]])
         rows.append(np.concatenate([start, renderer.frame(grasp, target_pos[0], target_quat[0])], axis=1))
         renderer.close()

@@ -388,12 +388,16 @@ class TrackingBatch:
         tgt_pos, tgt_quat = self.target_pose(self.step_count)
         position_error = np.linalg.norm(object_pos - tgt_pos, axis=1)
         orientation_error = rotations.angle_between(object_quat, tgt_quat)
-        hand_pose_error = hand_distance = None
-        if self.config.reward.hand_pose_scale or self.config.reward.coarse_hand_pose_scale:
+        hand_pose_error = hand_distance = None  # each computed only where its term is weighted
+        shaping = self.config.reward
+        if shaping.hand_pose_scale or shaping.coarse_hand_pose_scale:
             step = np.minimum(self.step_count, self._demonstrated_hand.shape[1] - 1)
             qpos = self.backend.qpos[:, :self.robot.robot_dofs]
-            hand_pose_error = np.sum(np.square(qpos - self._demonstrated_hand[self.task_index, step]), axis=1)
-            hand_distance = np.linalg.norm((qpos - self._reachable_hand[self.task_index, step])[:, self.robot.arm_dofs:], axis=1)
+            if shaping.hand_pose_scale:
+                hand_pose_error = np.sum(np.square(qpos - self._demonstrated_hand[self.task_index, step]), axis=1)
+            if shaping.coarse_hand_pose_scale:
+                hand = slice(self.robot.arm_dofs, None)
+                hand_distance = np.linalg.norm(qpos[:, hand] - self._reachable_hand[self.task_index, step, hand], axis=1)
         terms = reward_terms(
             self.config.reward, position_error, orientation_error, object_pos[:, 2], tgt_pos[:, 2],
             self._lift_threshold, self._muscle_activation(),
