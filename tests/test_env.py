@@ -292,6 +292,26 @@ def test_grasp_init_starts_at_t0_part_of_the_way_to_the_demonstrated_grasp():
         EnvConfig(reference_init=0.8, grasp_init=0.3)
 
 
+def test_training_fail_distance_keeps_an_unlifted_episode_going_and_evaluation_drops_it():
+    task = get_task("cup-drink1")  # the reference cup is 25 cm up by step ~22 of 99
+
+    def ends(config: EnvConfig) -> tuple[int, bool]:
+        batch = TrackingBatch([task], config, seed=0)
+        for step in range(1, task.horizon + 1):
+            result = batch.step(np.zeros((1, batch.action_size)))  # holds the cup on the table
+            if result.terminated[0] or result.truncated[0]:
+                return step, bool(result.terminated[0])
+        raise AssertionError("the episode did not end at its horizon")
+
+    step, lost = ends(EnvConfig())
+    assert lost and 15 < step < 35  # the paper's rule: the object is 25 cm from its target
+    assert ends(EnvConfig(training_fail_distance=2.0)) == (task.horizon, False)
+    assert ends(EnvConfig(training_fail_distance=0.1))[0] < step
+    assert EnvConfig(training_fail_distance=2.0).for_evaluation().training_fail_distance is None
+    with pytest.raises(ValueError, match="training_fail_distance"):
+        EnvConfig(training_fail_distance=0.0)
+
+
 def test_reference_state_initialisation_starts_on_the_reference():
     task = get_task("duck-lift")
     batch = TrackingBatch([task] * 6, EnvConfig(reference_init=1.0), seed=3)

@@ -654,6 +654,9 @@ def test_shoulder_noise_starts_at_its_own_std_and_survives_resume_and_reset(tmp_
         reach.env_config().reward, coarse_hand_pose_scale=1.0)) and grasp.ppo_config() == reach.ppo_config()
     grasp_init = get_recipe("shaped-grasp-init")
     assert grasp_init.env_config() == dataclasses.replace(reach.env_config(), grasp_init=0.25)
+    long = get_recipe("shaped-long")
+    assert long.env_config() == dataclasses.replace(reach.env_config(), training_fail_distance=2.0)
+    assert long.env_config().for_evaluation().training_fail_distance is None
 
 
 def test_lift_curriculum_raises_the_object_weight_and_evaluation_uses_the_real_one(tmp_path):

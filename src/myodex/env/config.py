@@ -53,6 +53,11 @@ class EnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)  # PhysicsConfig.myosuite(): as shipped
     object_fail_distance: float = 0.25  # m, object to target (myosuite, TCDM)
+    # Training only (every evaluation keeps object_fail_distance, the paper's rule): training episodes end
+    # when the object is this far from its target instead; None: object_fail_distance. A reference that
+    # leaves fast ends every unlifted episode early (cup-drink1: 22 cm up by step 20, so the episode ends
+    # at step ~22), before a late lift could earn anything; the hand rule still ends an abandoned object.
+    training_fail_distance: float | None = None
     hand_fail_distance: float = 0.25  # m, wrist (lunate COM) to object COM (myosuite, TCDM)
     success_distance: float = 0.01  # m, the paper's epsilon for the success metric S
     solved_success: float = 0.8  # S at which a task counts as solved
@@ -120,6 +125,8 @@ class EnvConfig:
         if not 0.0 <= self.object_weight <= 1.0 or self.object_weight_samples < 0:
             raise ValueError("object_weight is a fraction of the object's weight in [0, 1] and "
                              "object_weight_samples a number of training samples >= 0")
+        if self.training_fail_distance is not None and self.training_fail_distance <= 0:
+            raise ValueError("training_fail_distance is a distance in metres (> 0), or None for object_fail_distance")
         if self.object_position_noise < 0:
             raise ValueError("object_position_noise is a standard deviation in metres and must be >= 0")
         if self.time_encoding_dims % 2:
@@ -133,11 +140,11 @@ class EnvConfig:
 
     def for_evaluation(self, object_position_noise: float = 0.0) -> "EnvConfig":
         """The paper's protocol on this configuration: every episode from t = 0 exactly at the pre-grasp
-        (no reference-state init, no start-posture noise), the object at its full weight, observation
-        noise ``object_position_noise`` (m). Whatever a policy trained with, evaluation, rendering,
-        distillation data and synergies all act here."""
+        (no reference-state init, no start-posture noise), the object at its full weight, the paper's
+        termination distance, observation noise ``object_position_noise`` (m). Whatever a policy trained
+        with, evaluation, rendering, distillation data and synergies all act here."""
         return replace(self, object_position_noise=object_position_noise, reference_init=0.0, grasp_init=0.0,
-                       init_qpos_noise=0.0,
+                       init_qpos_noise=0.0, training_fail_distance=None,
                        object_weight=1.0, object_weight_samples=0)
 
     def _check_position_controlled(self) -> None:

@@ -93,6 +93,11 @@ _GRASP = _REACH + ("coarse_hand_pose_scale=1.0",)
 # at t = 0 a quarter, half, three quarters or all of the way to the demonstrated grasp of the last resting
 # frame (moved out of the object), so closing the hand is learned in steps (evaluation: the pre-grasp).
 _GRASP_INIT = _REACH + ("grasp_init=0.25",)
+# Episodes long enough for a late lift: an unlifted object ends a training episode once its reference is
+# 25 cm away (cup-drink1 at step ~22 of 99), so a lift found after that earns nothing. 2 m is more than any
+# reference travels from its start (at most 1.72 m, spherelarge-pass1), so training episodes end by the hand
+# rule or the horizon.
+_LONG = _REACH + ("training_fail_distance=2.0",)
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("paper", "the paper's PPO and reward (TCDM where it is silent) on myodex's physics defaults"),
@@ -134,6 +139,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("shaped-grasp-init", "'shaped-reach' with a quarter of the resets at t = 0 part of the way from the "
                                 "pre-grasp to the demonstrated grasp of the last resting frame (out of the object)",
            env=_GRASP_INIT, ppo=_REACH_PPO),
+    Recipe("shaped-long", "'shaped-reach' with training episodes that go on however far the object is from its "
+                          "target (within 2 m; the hand still within 25 cm of it); evaluation keeps the paper's 25 cm",
+           env=_LONG, ppo=_REACH_PPO),
     Recipe("shaped-follow", "'shaped-harder' with the shoulder's action 0 carrying the hand along the reference "
                             "object motion (arm_action=object) instead of holding the pre-grasp; no reference-state init",
            env=_FOLLOW, ppo=_HARDER_UPDATES),
