@@ -4,6 +4,7 @@ import signal
 import subprocess
 import sys
 import time
+import types
 import zipfile
 
 import numpy as np
@@ -657,6 +658,31 @@ def test_shoulder_noise_starts_at_its_own_std_and_survives_resume_and_reset(tmp_
     long = get_recipe("shaped-long")
     assert long.env_config() == dataclasses.replace(reach.env_config(), training_fail_distance=2.0)
     assert long.env_config().for_evaluation().training_fail_distance is None
+
+
+def test_training_episodes_log_their_reward_terms_per_task():
+    from myodex.env.vec_env import MyoDexVecEnv
+    from myodex.rl.training import _TrainingMonitor
+
+    env = EnvConfig(hand_fail_distance=1e-3)  # the wrist is farther from the object: every episode ends at once
+    vec = MyoDexVecEnv([get_task("mouse-lift")] * 2, env)
+    vec.reset()
+    _, _, done, infos = vec.step(np.zeros((2, vec.action_space.shape[0]), dtype=np.float32))
+    assert done.all()
+    recorded = {}
+
+    class Recorder:
+        def record(self, key, value):
+            recorded[key] = value
+
+    monitor = _TrainingMonitor(None, _tiny(env=env))
+    monitor.model, monitor.locals = types.SimpleNamespace(logger=Recorder()), {"infos": infos}
+    monitor._on_step()
+    monitor._on_rollout_end()
+    terms = {key.rsplit("/", 1)[-1] for key in recorded if "/reward/" in key}
+    assert terms == set(env.reward.scales())  # every term, so a run shows where its return came from
+    assert recorded["train_task/mouse-lift/reward/tracking"] == pytest.approx(infos[0]["episode_metrics"]["reward/tracking"])
+    assert recorded["train_task/mouse-lift/episode_length"] == 1.0
 
 
 def test_lift_curriculum_raises_the_object_weight_and_evaluation_uses_the_real_one(tmp_path):

@@ -101,8 +101,11 @@ class _TrainingMonitor(BaseCallback):
     def _on_rollout_end(self) -> None:
         everything = [m for ms in self.episodes.values() for m in ms]
         for task, ms in self.episodes.items():
-            for key in ("success", "object_error", "orientation_error", "max_lift", "steps_off_table"):
-                self.logger.record(f"train_task/{task}/{key}", float(np.mean([m[key] for m in ms])))
+            # per-term reward sums ("reward/<term>") show which incentive an episode earned its return from
+            terms = sorted({key for m in ms for key in m if key.startswith("reward/")})
+            for key in ("success", "object_error", "orientation_error", "max_lift", "steps_off_table",
+                        "episode_length", *terms):
+                self.logger.record(f"train_task/{task}/{key}", float(np.mean([m.get(key, 0.0) for m in ms])))
         if everything:
             self.logger.record("train/success", float(np.mean([m["success"] for m in everything])))
             self.logger.record("train/physics_failure_rate", float(np.mean([m["physics_failure"] for m in everything])))
