@@ -132,6 +132,12 @@ class EnvConfig:
         if self.time_encoding_dims % 2:
             raise ValueError("time_encoding_dims must be even (sin/cos pairs)")
 
+    @property
+    def termination_distance(self) -> float:
+        """The object-to-target distance (m) that ends an episode: ``training_fail_distance`` where set, else
+        ``object_fail_distance`` (``for_evaluation`` unsets the first, so evaluation uses the paper's)."""
+        return self.object_fail_distance if self.training_fail_distance is None else self.training_fail_distance
+
     def object_weight_at(self, samples: int) -> float:
         """The lift curriculum's object weight fraction after ``samples`` training samples."""
         if self.object_weight_samples == 0:

@@ -120,7 +120,8 @@ def grasp_starts(task_name: str, physics, pregrasp: str) -> np.ndarray:
     model = scene.load_model(task.object, physics)
     start = start_pregrasp(task_name, physics, pregrasp)
     times = np.arange(1, task.horizon + 1) * CONTROL_DT
-    moved = np.linalg.norm(task.reference.object_pose_at(times)[0] - task.reference.init_object_pos, axis=1) > RESTING_TOLERANCE
+    displacement = np.linalg.norm(task.reference.object_pose_at(times)[0] - task.reference.init_object_pos, axis=1)
+    moved = displacement > RESTING_TOLERANCE
     # moved[i] is frame i + 1, so the index of the first moving frame is the last resting frame's number
     last_resting = max(int(np.argmax(moved)), 1) if moved.any() else task.horizon
     robot = slice(0, HAND_DOF)

@@ -408,8 +408,7 @@ class TrackingBatch:
         reward[failed] = 0.0
         for name in terms:
             terms[name][failed] = 0.0
-        fail_distance = self.config.training_fail_distance
-        lost = position_error > (self.config.object_fail_distance if fail_distance is None else fail_distance)
+        lost = position_error > self.config.termination_distance
         if hand_rule:
             lost |= np.linalg.norm(hand_to_object, axis=1) > self.config.hand_fail_distance
         terminated = lost | failed

@@ -70,6 +70,8 @@ class _TrainingMonitor(BaseCallback):
         super().__init__()
         self.bar, self.config, self.ppo, self.samples_per_iteration = bar, config, config.ppo, config.samples_per_iteration
         self.episodes: dict[str, list[dict[str, Any]]] = defaultdict(list)
+        # each term's episode sum, so a run shows which incentive its return came from
+        self.reward_keys = [f"reward/{term}" for term in config.env.reward.scales()]
         self.eval_success: float | None = None
         self.decay_start: int | None = None  # set by train() from the run's evaluations
         self.refill_until = refill_until  # off-policy resume without its buffer: no updates before
@@ -101,11 +103,9 @@ class _TrainingMonitor(BaseCallback):
     def _on_rollout_end(self) -> None:
         everything = [m for ms in self.episodes.values() for m in ms]
         for task, ms in self.episodes.items():
-            # per-term reward sums ("reward/<term>") show which incentive an episode earned its return from
-            terms = sorted({key for m in ms for key in m if key.startswith("reward/")})
             for key in ("success", "object_error", "orientation_error", "max_lift", "steps_off_table",
-                        "episode_length", *terms):
-                self.logger.record(f"train_task/{task}/{key}", float(np.mean([m.get(key, 0.0) for m in ms])))
+                        "episode_length", *self.reward_keys):
+                self.logger.record(f"train_task/{task}/{key}", float(np.mean([m[key] for m in ms])))
         if everything:
             self.logger.record("train/success", float(np.mean([m["success"] for m in everything])))
             self.logger.record("train/physics_failure_rate", float(np.mean([m["physics_failure"] for m in everything])))
