@@ -225,7 +225,8 @@ def test_shaping_terms_weighted_in_one_place():
                           hand_pose_scale=3.0, hand_pose_sharpness=5.0, coarse_tracking_scale=1.5,
                           coarse_hand_pose_scale=0.5, coarse_hand_pose_sharpness=1.0)
     assert config.scales()["hand_pose"] == 3.0 and set(config.scales()) == {
-        "tracking", "lift", "effort", "lifted_tracking", "proximity", "hand_pose", "coarse_tracking", "coarse_hand_pose"}
+        "tracking", "lift", "effort", "lifted_tracking", "proximity", "hand_pose", "coarse_tracking", "coarse_hand_pose",
+        "grip"}
     terms = reward_terms(
         config, position_error=np.array([0.0, 0.1]), orientation_error=np.zeros(2),
         object_height=np.zeros(2), target_height=np.array([0.05, 0.0]), lift_threshold=np.full(2, 0.02),
@@ -267,6 +268,32 @@ def test_coarse_hand_pose_term_aims_at_the_reachable_demonstrated_hand():
     pregrasp = TrackingBatch([task], EnvConfig(reward=RewardConfig(coarse_hand_pose_scale=1.0)))
     pregrasp.step_count[:] = step - 1
     assert 0.01 < pregrasp.step_kinematic().terms["coarse_hand_pose"][0] < 0.2  # the grasp ~3 rad away, still paid
+
+
+@pytest.mark.parametrize("robot", ["myohand", "adroit"])
+def test_grip_term_counts_thumb_finger_opposition_from_contact_sensors(robot):
+    task = get_task("mug-drink3")  # the MyoHand's pre-grasp has the thumb on the mug
+    # the MyoHand from the demonstrated states (reference-state init); the Adroit from its pre-grasp
+    config = EnvConfig(robot=robot, reward=RewardConfig(grip_scale=2.0), reference_init=1.0 if robot == "myohand" else 0.0)
+    batch = TrackingBatch([task] * 4, config, seed=0)
+    assert batch.grip().tolist() == [0.0] * 4  # after a reset nothing has touched yet
+    thumb, *fingers = batch._grip_columns
+    batch.backend.sensordata[:] = 0.0
+    batch.backend.sensordata[0, fingers] = 3  # fingers without the thumb: no opposition
+    batch.backend.sensordata[1, [thumb, fingers[0]]] = 1  # thumb and one finger: half
+    batch.backend.sensordata[2, [thumb, *fingers[:3]]] = 2  # thumb and three fingers: full
+    assert batch.grip().tolist() == [0.0, 0.5, 1.0, 0.0]
+    touched = []
+    for _ in range(10):  # on the demonstrated grasp, the digits touch the mug
+        result = batch.step(np.zeros((4, batch.action_size)))
+        np.testing.assert_allclose(result.terms["grip"], 2.0 * batch.grip())
+        touched.append(batch.backend.sensordata[:, batch._grip_columns] > 0)
+    if robot == "myohand":
+        assert np.mean(touched) > 0.3 and np.mean([t[:, 0] for t in touched]) > 0.5
+    batch.backend.qpos[:, batch._object_qpos.start] += 1.0  # the mug 1 m away: no contact at all
+    batch.step(np.zeros((4, batch.action_size)))
+    assert not batch.backend.sensordata[:, batch._grip_columns].any() and not batch.grip().any()
+    assert not batch.step_kinematic().terms["grip"].any()  # nothing simulated, nothing touches
 
 
 def test_grasp_init_starts_at_t0_part_of_the_way_to_the_demonstrated_grasp():

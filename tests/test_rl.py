@@ -381,7 +381,8 @@ def test_diverged_network_stops_with_a_clear_error(tmp_path, trained_run):
         _check_finite(policy.model, 3, RunDirectory(trained_run))
 
 
-def test_ctrl_c_names_the_checkpoint_and_how_to_resume(tmp_path):
+@pytest.mark.parametrize("stop, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])  # Ctrl-C, a preemption
+def test_ctrl_c_names_the_checkpoint_and_how_to_resume(tmp_path, stop, code):
     command = [sys.executable, "-m", "myodex", "train", "--tasks", "mouse-lift", "--iterations", "40", "--num-envs", "4",
                "--run-dir", str(tmp_path), "--eval-every", "0", "--checkpoint-every", "1",
                "--ppo", "samples_per_iteration=32", "--ppo", "batch_size=32", "--ppo", "n_epochs=1", "--no-progress"]
@@ -394,9 +395,9 @@ def test_ctrl_c_names_the_checkpoint_and_how_to_resume(tmp_path):
     # Wait for the pointer, not the zip: a checkpoint counts once latest.json names it (the zip lands first).
     while time.time() < deadline and run.latest_checkpoint() is None:
         time.sleep(0.05)
-    process.send_signal(signal.SIGINT)
+    process.send_signal(stop)
     _, err = process.communicate(timeout=60)
-    assert process.returncode == 130, err
+    assert process.returncode == code, err
     assert "last checkpoint" in err and "run the same command again" in err and "Traceback" not in err
 
 
@@ -658,6 +659,9 @@ def test_shoulder_noise_starts_at_its_own_std_and_survives_resume_and_reset(tmp_
     long = get_recipe("shaped-long")
     assert long.env_config() == dataclasses.replace(reach.env_config(), training_fail_distance=2.0)
     assert long.env_config().for_evaluation().training_fail_distance is None
+    grip = get_recipe("shaped-grip")
+    assert grip.env_config() == dataclasses.replace(reach.env_config(), reward=dataclasses.replace(
+        reach.env_config().reward, grip_scale=1.0)) and grip.ppo_config() == reach.ppo_config()
 
 
 def test_training_episodes_log_their_reward_terms_per_task():

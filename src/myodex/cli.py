@@ -571,8 +571,18 @@ def _int_list(text: str) -> tuple[int, ...]:
         raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a cluster's preemption, ``kill``, a dying experiment runner) ends a command like Ctrl-C:
+    finished work stays (checkpoints are atomic) and the message says how to resume."""
+
+
+def _terminate(signum, frame) -> None:
+    raise Terminated()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGPIPE, signal.SIG_DFL)  # `myodex tasks | head` ends quietly
+    signal.signal(signal.SIGTERM, _terminate)
     args = build_parser().parse_args(argv)
     from myodex.rl.checkpoint import CheckpointError
     from myodex.rl.run_dir import ConfigMismatchError
@@ -583,6 +593,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (UnknownTaskError, CheckpointError, ConfigMismatchError, ValueError, FileNotFoundError) as error:
         print(f"myodex: error: {error}", file=sys.stderr)
         return 2
+    except Terminated:
+        print(f"\nmyodex: terminated (SIGTERM){_resume_hint(args)}", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         print(f"\nmyodex: interrupted{_resume_hint(args)}", file=sys.stderr)
         return 130
@@ -590,7 +603,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _resume_hint(args: argparse.Namespace) -> str:
     """For a training command: its last checkpoint and how to go on."""
-    if getattr(args, "run_dir", None) is None or args.command not in ("train", "finetune"):
+    if getattr(args, "run_dir", None) is None or args.command not in ("train", "finetune", "run"):
         return ""
     from myodex.rl.run_dir import RunDirectory
 

@@ -36,6 +36,9 @@ class Robot(abc.ABC):
     muscles: int  # muscle actuators, last among the actuators (0: position-controlled)
     wrist_body: str  # the hand-object distance (termination, observation) is measured from its COM
     pregrasp_source: str  # where the pre-grasps come from (docs)
+    # The grip sensors' bodies: the thumb's, then each finger's first phalanx; each sensor counts the
+    # contacts between that digit (the body and all below it) and the object (``physics.add_grip_sensors``).
+    grip_digits: tuple[str, ...] = ()
     arm_dofs: int = 6
 
     @property
@@ -111,7 +114,8 @@ ADROIT_PREGRASPS = "adroit_pregrasps.json"  # package data (myodex/data), writte
 class Adroit(Robot):
     def compose(self, object_name: str) -> mujoco.MjSpec:
         """gymnasium-robotics' Adroit relocate scene with its ball, target and mocap removed, TCDM's arm
-        ranges and position servos, no sensors (nothing reads them), and the MyoDM object attached
+        ranges and position servos, its sensors removed (nothing reads them; ``physics`` adds the grip
+        sensors to every scene), and the MyoDM object attached
         exactly where the MyoHand scene has it (both tables' tops are at z = 0)."""
         spec = mujoco.MjSpec.from_string(assets.adroit_model_xml())
         for name in ADROIT_REMOVED_BODIES:
@@ -157,10 +161,12 @@ def adroit_pregrasps() -> dict[str, dict]:
 ROBOTS: dict[str, Robot] = {r.name: r for r in (
     MyoHand("myohand", "MyoHand: 6 shoulder + 23 hand joints, 6 shoulder servos + 39 muscles (myosuite)",
             robot_dofs=29, num_actuators=45, muscles=39, wrist_body="lunate",
-            pregrasp_source="the reference file's robot_init, repaired (or shipped)"),
+            pregrasp_source="the reference file's robot_init, repaired (or shipped)",
+            grip_digits=("proximal_thumb", "proxph2", "proxph3", "proxph4", "proxph5")),
     Adroit("adroit", "Adroit: 6-DoF arm + 24-DoF hand, 30 position servos (gymnasium-robotics, TCDM's control)",
            robot_dofs=30, num_actuators=30, muscles=0, wrist_body="palm",
-           pregrasp_source=f"retargeted from the MyoHand's repaired pre-grasp (myodex/data/{ADROIT_PREGRASPS})"),
+           pregrasp_source=f"retargeted from the MyoHand's repaired pre-grasp (myodex/data/{ADROIT_PREGRASPS})",
+           grip_digits=("thproximal", "ffproximal", "mfproximal", "rfproximal", "lfproximal")),
 )}
 DEFAULT_ROBOT = "myohand"
 

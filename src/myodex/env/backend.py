@@ -2,7 +2,7 @@
 
 ``RolloutBackend`` uses ``mujoco.rollout`` (a C thread pool; the GIL is released while it runs).
 A GPU backend (MuJoCo Warp) only has to offer the same small surface: ``qpos``/``qvel``/``act``/
-``time`` views, ``set_state`` and ``step``. Task logic never touches MuJoCo objects directly.
+``time`` views, ``sensordata``, ``set_state`` and ``step``. Task logic never touches MuJoCo objects directly.
 """
 
 from __future__ import annotations
@@ -65,7 +65,9 @@ class RolloutBackend:
         self._qpos = slice(1, 1 + self.nq)
         self._qvel = slice(self._qpos.stop, self._qpos.stop + self.nv)
         self._act = slice(self._qvel.stop, self._qvel.stop + self.na)
-        self._out: dict[int, list[np.ndarray]] = {}
+        # The model's sensors at the last MuJoCo step of each ``step`` (zero after ``set_state``).
+        self.sensordata = np.zeros((self.num_envs, first.nsensordata))
+        self._out: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
 
     def _make_groups(self) -> list[_Group]:
         groups: list[_Group] = []
@@ -100,6 +102,7 @@ class RolloutBackend:
         """Put some environments at ``qpos`` at rest: zero velocity and muscle activation, time 0."""
         self.state[env_ids] = 0.0
         self.state[env_ids, self._qpos] = qpos
+        self.sensordata[env_ids] = 0.0
 
     def step(self, ctrl: np.ndarray, substeps: int, env_ids: np.ndarray | None = None) -> np.ndarray:
         """Hold ``ctrl`` for ``substeps`` MuJoCo steps in every environment (or only in ``env_ids``).
@@ -113,23 +116,25 @@ class RolloutBackend:
         expected_time = self.state[ids, 0] + substeps * self.timestep
         control = np.ascontiguousarray(np.broadcast_to(ctrl[:, None, :], (len(ids), substeps, self.nu)))
         if env_ids is None:
-            outputs = self._out.setdefault(
-                substeps, [np.empty((g.stop - g.start, substeps, self.state.shape[1])) for g in self._groups]
-            )
-            for group, out in zip(self._groups, outputs):
-                self._rollout(group, group.stop - group.start, self.state[group.start : group.stop],
-                              control[group.start : group.stop], out)
-                self.state[group.start : group.stop] = out[:, -1]
+            outputs = self._out.setdefault(substeps, [self._buffers(g.stop - g.start, substeps) for g in self._groups])
+            for group, (out, sensors) in zip(self._groups, outputs):
+                rows = slice(group.start, group.stop)
+                self._rollout(group, group.stop - group.start, self.state[rows], control[rows], out, sensors)
+                self.state[rows], self.sensordata[rows] = out[:, -1], sensors[:, -1]
         else:
             for group in self._groups:
                 inside = (ids >= group.start) & (ids < group.stop)
                 if inside.any():
-                    out = np.empty((int(inside.sum()), substeps, self.state.shape[1]))
-                    self._rollout(group, len(out), self.state[ids[inside]], control[inside], out)
-                    self.state[ids[inside]] = out[:, -1]
+                    out, sensors = self._buffers(int(inside.sum()), substeps)
+                    self._rollout(group, len(out), self.state[ids[inside]], control[inside], out, sensors)
+                    self.state[ids[inside]], self.sensordata[ids[inside]] = out[:, -1], sensors[:, -1]
         stepped = self.state[ids]
         return ~np.isfinite(stepped).all(axis=1) | (np.abs(stepped[:, 0] - expected_time) > 0.5 * self.timestep)
 
-    def _rollout(self, group: _Group, count: int, state0: np.ndarray, control: np.ndarray, out: np.ndarray) -> None:
+    def _buffers(self, count: int, substeps: int) -> tuple[np.ndarray, np.ndarray]:
+        return np.empty((count, substeps, self.state.shape[1])), np.empty((count, substeps, self.sensordata.shape[1]))
+
+    def _rollout(self, group: _Group, count: int, state0: np.ndarray, control: np.ndarray, out: np.ndarray,
+                 sensors: np.ndarray) -> None:
         self._pool.rollout(group.models[:count], group.datas, state0, control, control_spec=_CTRL.value,
-                           skip_checks=True, nstep=control.shape[1], state=out)
+                           skip_checks=True, nstep=control.shape[1], state=out, sensordata=sensors)

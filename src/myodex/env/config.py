@@ -38,13 +38,17 @@ class RewardConfig:
     # docs/learning.md, "Sixth session").
     coarse_hand_pose_scale: float = 0.0
     coarse_hand_pose_sharpness: float = 1.0  # 1/rad
+    # A grip term: the thumb and up to two fingers touching the object (TrackingBatch.grip, from MuJoCo
+    # contact sensors). It pays for holding the object between opposed digits, which the pose terms
+    # cannot express (the demonstrated postures penetrate the object and are out of the joint ranges).
+    grip_scale: float = 0.0
 
     def scales(self) -> dict[str, float]:
         """Each reward term's weight, by term name (applied in one place: ``reward.reward_terms``)."""
         return {"tracking": self.tracking_scale, "lift": self.lift_scale, "effort": self.effort_scale,
                 "lifted_tracking": self.lifted_tracking_scale, "proximity": self.proximity_scale,
                 "hand_pose": self.hand_pose_scale, "coarse_tracking": self.coarse_tracking_scale,
-                "coarse_hand_pose": self.coarse_hand_pose_scale}
+                "coarse_hand_pose": self.coarse_hand_pose_scale, "grip": self.grip_scale}
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ def reward_terms(
     hand_object_distance: np.ndarray | None = None,  # (N,) m, object COM to wrist
     hand_pose_error: np.ndarray | None = None,  # (N,) rad^2, |q_robot - q_demonstrated(t)|^2 (arm and hand)
     hand_distance: np.ndarray | None = None,  # (N,) rad, |q_hand - q_demonstrated(t)| (the hand's joints only)
+    grip: np.ndarray | None = None,  # (N,) in [0, 1], thumb-finger opposition on the object (TrackingBatch.grip)
 ) -> dict[str, np.ndarray]:
     """Weighted terms; the reward is their sum. Terms with scale 0 are not computed (returned as 0)."""
     scales = config.scales()
@@ -35,5 +36,6 @@ def reward_terms(
         "hand_pose": lambda: np.exp(-config.hand_pose_sharpness * hand_pose_error),
         "coarse_tracking": lambda: np.exp(-config.coarse_position_sharpness * position_error),
         "coarse_hand_pose": lambda: np.exp(-config.coarse_hand_pose_sharpness * hand_distance),
+        "grip": lambda: grip,
     }
     return {name: scales[name] * term() if scales[name] else zero.copy() for name, term in unscaled.items()}

@@ -30,6 +30,7 @@ NUM_MUSCLES = ROBOTS["myohand"].muscles
 ACTION_SIZE = ROBOTS["myohand"].action_size  # the MyoHand's; ``TrackingBatch.action_size`` is the batch's robot's
 WRIST_BODY = ROBOTS["myohand"].wrist_body  # myosuite's wrist reference for the hand-object distance
 OFF_TABLE_HEIGHT = 0.01  # m above its start height from which the object counts as off the table
+GRIP_FINGERS = 2  # fingers opposing the thumb for a full grip (``TrackingBatch.grip``)
 EXPECTATION_NODES = 16  # Gauss-Hermite nodes per action dimension for expected_controls
 
 
@@ -117,6 +118,8 @@ class TrackingBatch:
         self._object_rest = model.body_pos[model.body(self.env_tasks[0].object).id].copy()
         self._object_com_offset = np.array([m.body_ipos[m.body(t.object).id] for m, t in zip(models, self.env_tasks)])
         self._object_qpos = slice(dofs, dofs + 6)
+        # sensordata columns of the grip sensors, thumb first (physics.add_grip_sensors: same in every scene)
+        self._grip_columns = np.array([model.sensor(physics.GRIP_SENSOR_PREFIX + d).adr[0] for d in robot.grip_digits], dtype=int)
         for m, t in zip(models, self.env_tasks):
             body = m.body(t.object).id
             if m.body_jntnum[body] != 6 or m.body_jntadr[body] != dofs or not np.allclose(m.body_pos[body], self._object_rest):
@@ -358,6 +361,12 @@ class TrackingBatch:
             geometry.target_pos, geometry.target_quat, self.step_count, self._muscle_activation(),
         )
 
+    def grip(self) -> np.ndarray:
+        """(N,) in [0, 1]: 0 unless the thumb touches the object, then half for each finger that also
+        touches it, up to two (thumb-finger opposition: a pinch, a tripod or a power grip all have it)."""
+        touching = self.backend.sensordata[:, self._grip_columns] > 0
+        return touching[:, 0] * np.minimum(touching[:, 1:].sum(axis=1), GRIP_FINGERS) / GRIP_FINGERS
+
     def _muscle_activation(self) -> np.ndarray:
         """(N, muscles) activation state; (N, 0) for a robot without muscles."""
         return self.backend.act[:, self.backend.na - self.robot.muscles:]
@@ -379,6 +388,7 @@ class TrackingBatch:
         state[:, 0] += self.config.substeps * self.backend.timestep
         self.backend.qpos[:, self._object_qpos] = np.concatenate([pos, rotations.to_intrinsic_xyz(quat)], axis=1)
         self.backend.qvel[:] = 0.0
+        self.backend.sensordata[:] = 0.0  # nothing was simulated, so nothing touches
         return self._advance(np.zeros(self.num_envs, dtype=bool), hand_rule=False)
 
     def _advance(self, failed: np.ndarray, hand_rule: bool = True) -> StepResult:
@@ -390,6 +400,7 @@ class TrackingBatch:
         orientation_error = rotations.angle_between(object_quat, tgt_quat)
         hand_pose_error = hand_distance = None  # each computed only where its term is weighted
         shaping = self.config.reward
+        grip = self.grip() if shaping.grip_scale else None
         if shaping.hand_pose_scale or shaping.coarse_hand_pose_scale:
             step = np.minimum(self.step_count, self._demonstrated_hand.shape[1] - 1)
             qpos = self.backend.qpos[:, :self.robot.robot_dofs]
@@ -402,7 +413,7 @@ class TrackingBatch:
             self.config.reward, position_error, orientation_error, object_pos[:, 2], tgt_pos[:, 2],
             self._lift_threshold, self._muscle_activation(),
             hand_object_distance=np.linalg.norm(hand_to_object, axis=1), hand_pose_error=hand_pose_error,
-            hand_distance=hand_distance,
+            hand_distance=hand_distance, grip=grip,
         )
         reward = sum(terms.values())
         reward[failed] = 0.0

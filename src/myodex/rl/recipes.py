@@ -98,6 +98,11 @@ _GRASP_INIT = _REACH + ("grasp_init=0.25",)
 # reference travels from its start (at most 1.72 m, spherelarge-pass1), so training episodes end by the hand
 # rule or the horizon.
 _LONG = _REACH + ("training_fail_distance=2.0",)
+# Paid for holding the object between the thumb and one or two fingers (MuJoCo contact sensors): stamp-stamp1's
+# policy lifts the stamp 2 cm and loses it, and squeezing harder from demonstrated states slips more, so a grip
+# that carries has to be found by the learner; the joint-space pose terms cannot aim at one (the demonstrated
+# postures penetrate the object and leave the joint ranges).
+_GRIP = _REACH + ("grip_scale=1.0",)
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("paper", "the paper's PPO and reward (TCDM where it is silent) on myodex's physics defaults"),
@@ -142,6 +147,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("shaped-long", "'shaped-reach' with training episodes that go on however far the object is from its "
                           "target (within 2 m; the hand still within 25 cm of it); evaluation keeps the paper's 25 cm",
            env=_LONG, ppo=_REACH_PPO),
+    Recipe("shaped-grip", "'shaped-reach' plus a grip term: 1 while the thumb and two fingers touch the object "
+                          "(half with one finger, 0 without the thumb), from MuJoCo contact sensors",
+           env=_GRIP, ppo=_REACH_PPO),
     Recipe("shaped-follow", "'shaped-harder' with the shoulder's action 0 carrying the hand along the reference "
                             "object motion (arm_action=object) instead of holding the pre-grasp; no reference-state init",
            env=_FOLLOW, ppo=_HARDER_UPDATES),
