@@ -319,6 +319,35 @@ def test_grasp_init_starts_at_t0_part_of_the_way_to_the_demonstrated_grasp():
         EnvConfig(reference_init=0.8, grasp_init=0.3)
 
 
+def test_held_init_restarts_from_states_where_an_episode_held_the_object_up():
+    from myodex.env.tracking import HELD_STATES_PER_TASK
+
+    task = get_task("duck-lift")
+    batch = TrackingBatch([task] * 3, EnvConfig(held_init=1.0), seed=0)
+    assert not batch.step_count.any()  # nothing held yet: pre-grasp starts
+    lifted_steps = []
+    for _ in range(task.horizon - 1):  # the duck carried exactly along its reference
+        result = batch.step_kinematic()
+        if result.terms["lift"].any():
+            lifted_steps.append(batch.step_count[0])
+    assert batch._held.count(0) == min(3 * len(lifted_steps), HELD_STATES_PER_TASK) > 0
+    saved = batch.backend.state.copy()
+    batch.reset(np.arange(3))
+    assert set(batch.step_count) <= set(lifted_steps)  # each at a step where the duck was held up
+    for i, step in enumerate(batch.step_count):  # at exactly the state that step had
+        target, _ = batch.target_pose(np.array([step]))
+        np.testing.assert_allclose(batch.geometry().object_pos[i], target[0], atol=1e-9)
+    np.testing.assert_allclose(batch.backend.time, batch.step_count * 0.02)  # its clock too, not the last state's
+    assert not batch.backend.sensordata.any() and not np.allclose(saved[:, 0], batch.backend.time)
+    plain = TrackingBatch([task], EnvConfig(), seed=0)
+    for _ in range(40):
+        plain.step_kinematic()
+    assert plain._held.count(0) == 0  # off by default: nothing stored
+    assert EnvConfig(held_init=0.5).for_evaluation().held_init == 0.0
+    with pytest.raises(ValueError, match="held_init"):
+        EnvConfig(reference_init=0.5, held_init=0.6)
+
+
 def test_training_fail_distance_keeps_an_unlifted_episode_going_and_evaluation_drops_it():
     task = get_task("cup-drink1")  # the reference cup is 25 cm up by step ~22 of 99
 

@@ -2,7 +2,7 @@
 
 ``RolloutBackend`` uses ``mujoco.rollout`` (a C thread pool; the GIL is released while it runs).
 A GPU backend (MuJoCo Warp) only has to offer the same small surface: ``qpos``/``qvel``/``act``/
-``time`` views, ``sensordata``, ``set_state`` and ``step``. Task logic never touches MuJoCo objects directly.
+``time`` views, ``sensordata``, ``set_state``, ``restore`` and ``step``. Task logic never touches MuJoCo objects directly.
 """
 
 from __future__ import annotations
@@ -102,6 +102,11 @@ class RolloutBackend:
         """Put some environments at ``qpos`` at rest: zero velocity and muscle activation, time 0."""
         self.state[env_ids] = 0.0
         self.state[env_ids, self._qpos] = qpos
+        self.sensordata[env_ids] = 0.0
+
+    def restore(self, env_ids: np.ndarray, states: np.ndarray) -> None:
+        """Put some environments back at full physics states (rows of ``state``) saved earlier."""
+        self.state[env_ids] = states
         self.sensordata[env_ids] = 0.0
 
     def step(self, ctrl: np.ndarray, substeps: int, env_ids: np.ndarray | None = None) -> np.ndarray:

@@ -86,6 +86,12 @@ class EnvConfig:
     # demonstrated posture of the last resting frame, out of the object (env/muscle_hold.grasp_starts): the
     # solved tasks start at their grasp, stamp and cup 2.3-2.9 rad from it (benchmarks/demonstrated_grasp.py).
     grasp_init: float = 0.0
+    # Fraction of resets (training only) at a state this batch's own episodes reached with the object held
+    # up along a lifted reference (object and target at least lift_height above the start), drawn per task
+    # from the last such states (TrackingBatch, HELD_STATES_PER_TASK); a pre-grasp start until there are
+    # any. Unlike reference-state init these grips are physical (the demonstrated ones penetrate and drop
+    # the object in 5-10 steps), so a policy that lifts but loses the object practises carrying it.
+    held_init: float = 0.0
     # Lift curriculum (training only; every evaluation uses the real weight): gravity acts on this fraction
     # of the object's weight (MuJoCo gravcomp on the object body), rising linearly to 1 over
     # object_weight_samples training samples (0: stays at object_weight). A light object follows a weak grip.
@@ -124,8 +130,9 @@ class EnvConfig:
             raise ValueError("target_lookahead must be a non-empty tuple of non-negative step offsets")
         if not 0.0 <= self.reference_init <= 1.0:
             raise ValueError("reference_init is a fraction of resets and must be in [0, 1]")
-        if self.grasp_init < 0 or self.reference_init + self.grasp_init > 1:
-            raise ValueError("grasp_init is a fraction of resets: >= 0, and reference_init + grasp_init at most 1")
+        if self.grasp_init < 0 or self.held_init < 0 or self.reference_init + self.grasp_init + self.held_init > 1:
+            raise ValueError("grasp_init and held_init are fractions of resets: >= 0, and reference_init + "
+                             "grasp_init + held_init at most 1")
         if not 0.0 <= self.object_weight <= 1.0 or self.object_weight_samples < 0:
             raise ValueError("object_weight is a fraction of the object's weight in [0, 1] and "
                              "object_weight_samples a number of training samples >= 0")
@@ -154,7 +161,7 @@ class EnvConfig:
         termination distance, observation noise ``object_position_noise`` (m). Whatever a policy trained
         with, evaluation, rendering, distillation data and synergies all act here."""
         return replace(self, object_position_noise=object_position_noise, reference_init=0.0, grasp_init=0.0,
-                       init_qpos_noise=0.0, training_fail_distance=None,
+                       held_init=0.0, init_qpos_noise=0.0, training_fail_distance=None,
                        object_weight=1.0, object_weight_samples=0)
 
     def _check_position_controlled(self) -> None:

@@ -30,6 +30,7 @@ NUM_MUSCLES = ROBOTS["myohand"].muscles
 ACTION_SIZE = ROBOTS["myohand"].action_size  # the MyoHand's; ``TrackingBatch.action_size`` is the batch's robot's
 WRIST_BODY = ROBOTS["myohand"].wrist_body  # myosuite's wrist reference for the hand-object distance
 OFF_TABLE_HEIGHT = 0.01  # m above its start height from which the object counts as off the table
+HELD_STATES_PER_TASK = 256  # held_init draws from the last states of this many, per task (random replacement)
 GRIP_FINGERS = 2  # fingers opposing the thumb for a full grip (``TrackingBatch.grip``)
 EXPECTATION_NODES = 16  # Gauss-Hermite nodes per action dimension for expected_controls
 
@@ -52,6 +53,31 @@ class StepResult:
     truncated: np.ndarray  # (N,) bool: reached the end of the reference
     physics_failure: np.ndarray  # (N,) bool
     terms: dict[str, np.ndarray]  # reward terms, (N,) each
+
+
+class HeldStates:
+    """Per task, up to ``HELD_STATES_PER_TASK`` physics states (with their reference step) at which an
+    episode held the object up; once full, each new state replaces a random one, so the store follows the
+    policy as it improves. Not checkpointed: a resumed run refills it."""
+
+    def __init__(self, num_tasks: int, state_size: int, seed: int | None):
+        self._states = np.zeros((num_tasks, HELD_STATES_PER_TASK, state_size))
+        self._steps = np.zeros((num_tasks, HELD_STATES_PER_TASK), dtype=int)
+        self._counts = np.zeros(num_tasks, dtype=int)
+        self._rng = np.random.default_rng(None if seed is None else [seed, 2])
+
+    def count(self, task: int) -> int:
+        return int(self._counts[task])
+
+    def add(self, task: int, state: np.ndarray, step: int) -> None:
+        slot = self._counts[task] if self._counts[task] < HELD_STATES_PER_TASK else self._rng.integers(HELD_STATES_PER_TASK)
+        self._states[task, slot], self._steps[task, slot] = state, step
+        self._counts[task] = min(self._counts[task] + 1, HELD_STATES_PER_TASK)
+
+    def draw(self, tasks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One stored (state, step) per entry of ``tasks``, uniformly among that task's."""
+        slots = np.array([self._rng.integers(self._counts[t]) for t in tasks], dtype=int)
+        return self._states[tasks, slots], self._steps[tasks, slots]
 
 
 class TrackingBatch:
@@ -91,6 +117,7 @@ class TrackingBatch:
             "success_steps", "position_error", "orientation_error", "return", "simulated_steps",
             "max_lift", "off_table_steps", "lifted_success_steps")}
         self._term_sums: dict[str, np.ndarray] = {}
+        self._held = HeldStates(len(self.unique_tasks), self.backend.state.shape[1], seed)
         self.reset(np.arange(self.num_envs))
         self.observe()
 
@@ -176,7 +203,9 @@ class TrackingBatch:
         With ``reference_init`` > 0, that fraction of resets starts instead at a random reference step
         t (reference-state initialisation): object on its reference pose at t, hand at the demonstrated
         posture of t (clipped to the joint ranges), at rest. With ``grasp_init`` > 0, that fraction starts
-        at t = 0 with arm and hand part of the way to the demonstrated grasp (``muscle_hold.grasp_starts``)."""
+        at t = 0 with arm and hand part of the way to the demonstrated grasp (``muscle_hold.grasp_starts``);
+        with ``held_init`` > 0, that fraction at a state with the object held up that an episode of this
+        batch reached before (``HeldStates``), at its step."""
         env_ids = np.asarray(env_ids, dtype=int)
         qpos = self._init_qpos[env_ids].copy()
         start = np.zeros(len(env_ids), dtype=int)
@@ -196,11 +225,20 @@ class TrackingBatch:
                 if start[k] == 0 and self._rngs[i].random() < given_pregrasp:
                     near_grasp[k] = True
                     qpos[k] = self._grasp_starts[self.task_index[i], self._rngs[i].integers(len(GRASP_START_LEVELS))]
+        held = np.zeros(len(env_ids), dtype=bool)
+        if self.config.held_init > 0:  # drawn among the resets left at the pre-grasp, as grasp_init is
+            given_pregrasp = self.config.held_init / (1.0 - self.config.reference_init - self.config.grasp_init)
+            for k, i in enumerate(env_ids):
+                if start[k] == 0 and not near_grasp[k] and self._rngs[i].random() < given_pregrasp:
+                    held[k] = self._held.count(self.task_index[i]) > 0
         if self.config.init_qpos_noise > 0:
             dofs = self.robot.robot_dofs
             noise = np.array([self._rngs[i].uniform(-1, 1, dofs) for i in env_ids]).reshape(len(env_ids), dofs)
             qpos[:, :dofs] = np.clip(qpos[:, :dofs] + self.config.init_qpos_noise * noise, *self._hand_range.T)
         self.backend.set_state(env_ids, qpos)
+        if held.any():
+            states, start[held] = self._held.draw(self.task_index[env_ids[held]])
+            self.backend.restore(env_ids[held], states)
         if self.config.reset == "approach":
             at_start = (start == 0) & ~near_grasp
             order = np.argsort(env_ids[at_start])
@@ -426,6 +464,11 @@ class TrackingBatch:
         truncated = (self.step_count >= self.horizon) & ~terminated
 
         valid = ~failed
+        if self.config.held_init > 0:
+            held = valid & ~terminated & (self.step_count < self.horizon) & (object_pos[:, 2] >= self._lift_threshold) & (
+                tgt_pos[:, 2] >= self._lift_threshold)
+            for i in np.flatnonzero(held):
+                self._held.add(self.task_index[i], self.backend.state[i], self.step_count[i])
         stats = self._stats
         stats["success_steps"] += valid & (position_error < self.config.success_distance)
         stats["position_error"] += np.where(valid, position_error, 0.0)

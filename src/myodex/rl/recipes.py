@@ -103,6 +103,10 @@ _LONG = _REACH + ("training_fail_distance=2.0",)
 # that carries has to be found by the learner; the joint-space pose terms cannot aim at one (the demonstrated
 # postures penetrate the object and leave the joint ranges).
 _GRIP = _REACH + ("grip_scale=1.0",)
+# Restarts where the policy itself held the object up: stamp-stamp1's policy lifts the stamp for ~20 steps of
+# an episode and loses it; a quarter of the resets at such states (physical grips, unlike the demonstrated
+# states, which drop the object in 5-10 steps) give it the carry to practise.
+_HELD = _REACH + ("held_init=0.25",)
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("paper", "the paper's PPO and reward (TCDM where it is silent) on myodex's physics defaults"),
@@ -150,6 +154,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("shaped-grip", "'shaped-reach' plus a grip term: 1 while the thumb and two fingers touch the object "
                           "(half with one finger, 0 without the thumb), from MuJoCo contact sensors",
            env=_GRIP, ppo=_REACH_PPO),
+    Recipe("shaped-held", "'shaped-reach' with a quarter of the training resets at states where its own episodes "
+                          "held the object up along a lifted reference (the last 256 per task)",
+           env=_HELD, ppo=_REACH_PPO),
     Recipe("shaped-follow", "'shaped-harder' with the shoulder's action 0 carrying the hand along the reference "
                             "object motion (arm_action=object) instead of holding the pre-grasp; no reference-state init",
            env=_FOLLOW, ppo=_HARDER_UPDATES),
