@@ -664,6 +664,8 @@ def test_shoulder_noise_starts_at_its_own_std_and_survives_resume_and_reset(tmp_
         reach.env_config().reward, grip_scale=1.0)) and grip.ppo_config() == reach.ppo_config()
     held = get_recipe("shaped-held")
     assert held.env_config() == dataclasses.replace(reach.env_config(), held_init=0.25)
+    adroit = get_recipe("adroit-shaped").env_config()
+    assert adroit.robot == "adroit" and adroit.reward.grip_scale == 1.0 and adroit.held_init == 0.25
 
 
 def test_training_episodes_log_their_reward_terms_per_task():

@@ -108,6 +108,12 @@ _GRIP = _REACH + ("grip_scale=1.0",)
 # states, which drop the object in 5-10 steps) give it the carry to practise.
 _HELD = _REACH + ("held_init=0.25",)
 
+# The Adroit (position servos, no muscles, no demonstrated Adroit joints): the levers that need neither, on
+# shaped-harder's PPO updates: lifted-phase and broad tracking, no effort term, the lift curriculum, the grip
+# term and restarts where it held the object (its action 0 already holds the pre-grasp).
+_ADROIT = ("robot=adroit", "lifted_tracking_scale=1.0", "coarse_tracking_scale=1.0", "effort_scale=0.0",
+           "object_weight=0.2", "object_weight_samples=1000000", "grip_scale=1.0", "held_init=0.25")
+
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("paper", "the paper's PPO and reward (TCDM where it is silent) on myodex's physics defaults"),
     Recipe("paper-myosuite", "the paper's exact setup: 'paper' on the scene as myosuite ships it",
@@ -157,6 +163,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("shaped-held", "'shaped-reach' with a quarter of the training resets at states where its own episodes "
                           "held the object up along a lifted reference (the last 256 per task)",
            env=_HELD, ppo=_REACH_PPO),
+    Recipe("adroit-shaped", "the Adroit with the levers that need no muscles or demonstrated joints: lifted-phase and "
+                            "broad tracking, no effort, the lift curriculum, the grip term, restarts where it held "
+                            "the object; shaped-harder's PPO updates", env=_ADROIT, ppo=_HARDER_UPDATES),
     Recipe("shaped-follow", "'shaped-harder' with the shoulder's action 0 carrying the hand along the reference "
                             "object motion (arm_action=object) instead of holding the pre-grasp; no reference-state init",
            env=_FOLLOW, ppo=_HARDER_UPDATES),
