@@ -62,9 +62,10 @@ def test_adroit_servos_gravity_compensation_and_what_was_removed():
     for removed in ("Object", "vive_tracker"):
         with pytest.raises(KeyError):
             model.body(removed)
-    # gymnasium's sensors removed; only myodex's grip sensors (physics.add_grip_sensors) read the contacts
+    # gymnasium's sensors removed; only myodex's contact sensors (physics.add_contact_sensors) read the contacts
     assert [model.sensor(i).name for i in range(model.nsensor)] == [
-        physics.GRIP_SENSOR_PREFIX + d for d in ("thproximal", "ffproximal", "mfproximal", "rfproximal", "lfproximal")]
+        physics.GRIP_SENSOR_PREFIX + d for d in ("thproximal", "ffproximal", "mfproximal", "rfproximal", "lfproximal")
+    ] + [physics.TABLE_SENSOR]
     assert model.nmocap == 0
 
 

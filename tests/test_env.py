@@ -220,6 +220,24 @@ def test_lift_metrics_tell_lifting_from_holding_still():
     assert np.isnan(flat.episode_metrics(0)["lifted_success"])  # the reference never lifts 10 m
 
 
+def test_table_contact_sensor_tells_resting_from_lifted_and_gates_the_lift_bonus_on_request():
+    task = get_task("stamp-stamp1")  # its trained policy tips the stamp 50-63 degrees: origin 2.4 cm up, on the table
+    batch = TrackingBatch([task] * 2, EnvConfig())
+    assert not batch.on_table().any()  # after a reset nothing is simulated yet
+    batch.backend.qpos[1, batch._object_qpos.start + 2] += 0.3  # the second stamp 30 cm up, falling freely
+    batch.step(np.zeros((2, batch.action_size)))
+    assert batch.on_table().tolist() == [True, False]
+    assert batch._stats["off_table_steps"].tolist() == [0, 1]
+    batch.step_kinematic()  # nothing simulated: no contact, the height decides
+    assert not batch.on_table().any()
+    lifted, on_table = np.array([0.05, 0.05]), np.array([True, False])  # both 5 cm up, the first standing on an edge
+    args = dict(position_error=np.zeros(2), orientation_error=np.zeros(2), object_height=lifted,
+                target_height=np.full(2, 0.1), lift_threshold=np.full(2, 0.02), muscle_activation=np.zeros((2, 39)),
+                object_on_table=on_table)
+    assert reward_terms(RewardConfig(), **args)["lift"].tolist() == [1.0, 1.0]  # the paper's: height alone
+    assert reward_terms(RewardConfig(lift_off_table=True), **args)["lift"].tolist() == [0.0, 1.0]
+
+
 def test_shaping_terms_weighted_in_one_place():
     config = RewardConfig(lifted_tracking_scale=2.0, proximity_scale=0.5, proximity_sharpness=40.0,
                           hand_pose_scale=3.0, hand_pose_sharpness=5.0, coarse_tracking_scale=1.5,

@@ -102,22 +102,25 @@ def load_model(object_name: str, physics: PhysicsConfig = PhysicsConfig(), robot
         _cap_hulls(spec, object_name, physics.max_hull_vertices)
     if CONTACT_MODELS[physics.contact_model] is not None:
         _grip_contacts(spec, object_name, CONTACT_MODELS[physics.contact_model])
-    add_grip_sensors(spec, object_name, hand.grip_digits)
+    add_contact_sensors(spec, object_name, hand.grip_digits, hand.table_body)
     return spec.compile()
 
 
 GRIP_SENSOR_PREFIX = "grip_"
+TABLE_SENSOR = "object_on_table"
 
 
-def add_grip_sensors(spec: mujoco.MjSpec, object_name: str, digits: tuple[str, ...]) -> None:
-    """One MuJoCo contact sensor per digit: the number of contacts between the digit (``digits[i]`` and
-    every body below it) and the object body. Sensors only read the contacts, so the dynamics are
+def add_contact_sensors(spec: mujoco.MjSpec, object_name: str, digits: tuple[str, ...], table: str) -> None:
+    """MuJoCo contact sensors that count contacts with the object body: one per digit (``digits[i]`` and
+    every body below it) and one with the table. Sensors only read the contacts, so the dynamics are
     unchanged; ``mujoco.rollout`` returns them with the state (``RolloutBackend.sensordata``)."""
     found = 1 << int(mujoco.mjtConDataField.mjCONDATA_FOUND)
     for digit in digits:
         spec.add_sensor(name=GRIP_SENSOR_PREFIX + digit, type=mujoco.mjtSensor.mjSENS_CONTACT,
                         objtype=mujoco.mjtObj.mjOBJ_XBODY, objname=digit,  # XBODY: the digit's subtree
                         reftype=mujoco.mjtObj.mjOBJ_BODY, refname=object_name, intprm=[found, 0, 1])
+    spec.add_sensor(name=TABLE_SENSOR, type=mujoco.mjtSensor.mjSENS_CONTACT, objtype=mujoco.mjtObj.mjOBJ_BODY,
+                    objname=object_name, reftype=mujoco.mjtObj.mjOBJ_BODY, refname=table, intprm=[found, 0, 1])
 
 
 def fix_myohand_shoulder(spec: mujoco.MjSpec) -> None:

@@ -37,8 +37,9 @@ class Robot(abc.ABC):
     wrist_body: str  # the hand-object distance (termination, observation) is measured from its COM
     pregrasp_source: str  # where the pre-grasps come from (docs)
     # The grip sensors' bodies: the thumb's, then each finger's first phalanx; each sensor counts the
-    # contacts between that digit (the body and all below it) and the object (``physics.add_grip_sensors``).
+    # contacts between that digit (the body and all below it) and the object (``physics.add_contact_sensors``).
     grip_digits: tuple[str, ...] = ()
+    table_body: str = ""  # the table's body: a contact sensor tells an object resting or tipped on it from a lifted one
     arm_dofs: int = 6
 
     @property
@@ -162,11 +163,11 @@ ROBOTS: dict[str, Robot] = {r.name: r for r in (
     MyoHand("myohand", "MyoHand: 6 shoulder + 23 hand joints, 6 shoulder servos + 39 muscles (myosuite)",
             robot_dofs=29, num_actuators=45, muscles=39, wrist_body="lunate",
             pregrasp_source="the reference file's robot_init, repaired (or shipped)",
-            grip_digits=("proximal_thumb", "proxph2", "proxph3", "proxph4", "proxph5")),
+            grip_digits=("proximal_thumb", "proxph2", "proxph3", "proxph4", "proxph5"), table_body="simpleGraniteTable"),
     Adroit("adroit", "Adroit: 6-DoF arm + 24-DoF hand, 30 position servos (gymnasium-robotics, TCDM's control)",
            robot_dofs=30, num_actuators=30, muscles=0, wrist_body="palm",
            pregrasp_source=f"retargeted from the MyoHand's repaired pre-grasp (myodex/data/{ADROIT_PREGRASPS})",
-           grip_digits=("thproximal", "ffproximal", "mfproximal", "rfproximal", "lfproximal")),
+           grip_digits=("thproximal", "ffproximal", "mfproximal", "rfproximal", "lfproximal"), table_body="table"),
 )}
 DEFAULT_ROBOT = "myohand"
 

@@ -21,6 +21,10 @@ class RewardConfig:
     orientation_sharpness: float = 5.0 / np.pi  # beta, 1/rad (myosuite: 50 * 0.1 * angle / pi)
     lift_scale: float = 1.0  # lambda2 (myosuite lift_bonus_mag)
     lift_height: float = 0.02  # m above the initial object height, for object and target alike
+    # The lift bonus also requires the object off the table (a contact sensor): tipped onto its edge, an
+    # object's origin rises above lift_height while it still stands on the table (stamp-stamp1's policy
+    # earns its lift bonus so). False: the paper's and myosuite's height test alone.
+    lift_off_table: bool = False
     effort_scale: float = 0.1  # lambda3; effort = RMS muscle activation in [0, 1]
     lifted_tracking_scale: float = 0.0  # extra tracking reward on steps whose reference is lifted
     proximity_scale: float = 0.0  # myosuite TrackEnv's "base" term: exp(-k |object COM - wrist|)

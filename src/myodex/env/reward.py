@@ -20,6 +20,7 @@ def reward_terms(
     hand_pose_error: np.ndarray | None = None,  # (N,) rad^2, |q_robot - q_demonstrated(t)|^2 (arm and hand)
     hand_distance: np.ndarray | None = None,  # (N,) rad, |q_hand - q_demonstrated(t)| (the hand's joints only)
     grip: np.ndarray | None = None,  # (N,) in [0, 1], thumb-finger opposition on the object (TrackingBatch.grip)
+    object_on_table: np.ndarray | None = None,  # (N,) bool, the object touches the table (lift_off_table)
 ) -> dict[str, np.ndarray]:
     """Weighted terms; the reward is their sum. Terms with scale 0 are not computed (returned as 0)."""
     scales = config.scales()
@@ -28,7 +29,8 @@ def reward_terms(
     tracking = np.exp(-config.position_sharpness * position_error - config.orientation_sharpness * orientation_error)
     unscaled = {
         "tracking": lambda: tracking,
-        "lift": lambda: ((object_height >= lift_threshold) & target_lifted).astype(float),
+        "lift": lambda: ((object_height >= lift_threshold) & target_lifted
+                         & (~object_on_table if config.lift_off_table else True)).astype(float),
         # Position-controlled robots have none: TCDM's ObjectMimic reward (Adroit) has no effort term.
         "effort": lambda: -np.sqrt(np.mean(np.square(muscle_activation), axis=1)) if muscle_activation.shape[1] else zero,
         "lifted_tracking": lambda: tracking * target_lifted,

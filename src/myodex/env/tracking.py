@@ -145,8 +145,9 @@ class TrackingBatch:
         self._object_rest = model.body_pos[model.body(self.env_tasks[0].object).id].copy()
         self._object_com_offset = np.array([m.body_ipos[m.body(t.object).id] for m, t in zip(models, self.env_tasks)])
         self._object_qpos = slice(dofs, dofs + 6)
-        # sensordata columns of the grip sensors, thumb first (physics.add_grip_sensors: same in every scene)
+        # sensordata columns of the grip sensors, thumb first (physics.add_contact_sensors: same in every scene)
         self._grip_columns = np.array([model.sensor(physics.GRIP_SENSOR_PREFIX + d).adr[0] for d in robot.grip_digits], dtype=int)
+        self._table_column = int(model.sensor(physics.TABLE_SENSOR).adr[0])
         for m, t in zip(models, self.env_tasks):
             body = m.body(t.object).id
             if m.body_jntnum[body] != 6 or m.body_jntadr[body] != dofs or not np.allclose(m.body_pos[body], self._object_rest):
@@ -399,6 +400,11 @@ class TrackingBatch:
             geometry.target_pos, geometry.target_quat, self.step_count, self._muscle_activation(),
         )
 
+    def on_table(self) -> np.ndarray:
+        """(N,) bool: the object touches the table (at the last 2 ms step; False after a reset and in
+        kinematic playback, which simulate nothing)."""
+        return self.backend.sensordata[:, self._table_column] > 0
+
     def grip(self) -> np.ndarray:
         """(N,) in [0, 1]: 0 unless the thumb touches the object, then half for each finger that also
         touches it, up to two (thumb-finger opposition: a pinch, a tripod or a power grip all have it)."""
@@ -439,6 +445,7 @@ class TrackingBatch:
         hand_pose_error = hand_distance = None  # each computed only where its term is weighted
         shaping = self.config.reward
         grip = self.grip() if shaping.grip_scale else None
+        on_table = self.on_table()
         if shaping.hand_pose_scale or shaping.coarse_hand_pose_scale:
             step = np.minimum(self.step_count, self._demonstrated_hand.shape[1] - 1)
             qpos = self.backend.qpos[:, :self.robot.robot_dofs]
@@ -451,7 +458,7 @@ class TrackingBatch:
             self.config.reward, position_error, orientation_error, object_pos[:, 2], tgt_pos[:, 2],
             self._lift_threshold, self._muscle_activation(),
             hand_object_distance=np.linalg.norm(hand_to_object, axis=1), hand_pose_error=hand_pose_error,
-            hand_distance=hand_distance, grip=grip,
+            hand_distance=hand_distance, grip=grip, object_on_table=on_table,
         )
         reward = sum(terms.values())
         reward[failed] = 0.0
@@ -477,7 +484,7 @@ class TrackingBatch:
         stats["return"] += reward
         height = np.where(valid, object_pos[:, 2] - self._start_height, 0.0)
         stats["max_lift"] = np.maximum(stats["max_lift"], height)
-        stats["off_table_steps"] += height >= OFF_TABLE_HEIGHT
+        stats["off_table_steps"] += (height >= OFF_TABLE_HEIGHT) & ~on_table
         stats["lifted_success_steps"] += valid & (position_error < self.config.success_distance) & (
             tgt_pos[:, 2] >= self._lift_threshold)
         for name, value in terms.items():
@@ -496,8 +503,8 @@ class TrackingBatch:
         S counts the steps within ``success_distance`` over the task's full horizon, so steps lost to
         an early termination count as failures; E and O average over the steps actually simulated.
         Lift metrics tell manipulating from sliding: ``max_lift`` (m above the start height),
-        ``steps_off_table`` (steps at least ``OFF_TABLE_HEIGHT`` up; a height proxy, the batched
-        physics returns states, not contacts) and ``lifted_success`` (S over the reference frames at
+        ``steps_off_table`` (steps at least ``OFF_TABLE_HEIGHT`` up and not touching the table: an object
+        tipped onto its edge rises too, but stays on the table) and ``lifted_success`` (S over the reference frames at
         least ``lift_height`` up; NaN when the reference never lifts).
         """
         stats = self._stats
