@@ -361,6 +361,11 @@ def test_held_init_restarts_from_states_where_an_episode_held_the_object_up():
     for _ in range(40):
         plain.step_kinematic()
     assert plain._held.count(0) == 0  # off by default: nothing stored
+    tipped = TrackingBatch([task], EnvConfig(held_init=1.0), seed=0)
+    tipped.on_table = lambda: np.ones(1, dtype=bool)  # as a duck tipped onto its side, up but on the table
+    for _ in range(task.horizon - 1):
+        tipped.step_kinematic()
+    assert tipped._held.count(0) == 0  # an object on the table is not held, however high its origin
     assert EnvConfig(held_init=0.5).for_evaluation().held_init == 0.0
     with pytest.raises(ValueError, match="held_init"):
         EnvConfig(reference_init=0.5, held_init=0.6)

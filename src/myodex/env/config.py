@@ -91,7 +91,8 @@ class EnvConfig:
     # solved tasks start at their grasp, stamp and cup 2.3-2.9 rad from it (benchmarks/demonstrated_grasp.py).
     grasp_init: float = 0.0
     # Fraction of resets (training only) at a state this batch's own episodes reached with the object held
-    # up along a lifted reference (object and target at least lift_height above the start), drawn per task
+    # up along a lifted reference (object and target at least lift_height above the start, the object off
+    # the table: a tipped one is not held), drawn per task
     # from the last such states (TrackingBatch, HELD_STATES_PER_TASK); a pre-grasp start until there are
     # any. Unlike reference-state init these grips are physical (the demonstrated ones penetrate and drop
     # the object in 5-10 steps), so a policy that lifts but loses the object practises carrying it.

@@ -472,8 +472,8 @@ class TrackingBatch:
 
         valid = ~failed
         if self.config.held_init > 0:
-            held = valid & ~terminated & (self.step_count < self.horizon) & (object_pos[:, 2] >= self._lift_threshold) & (
-                tgt_pos[:, 2] >= self._lift_threshold)
+            held = valid & ~terminated & ~on_table & (self.step_count < self.horizon) & (
+                object_pos[:, 2] >= self._lift_threshold) & (tgt_pos[:, 2] >= self._lift_threshold)
             for i in np.flatnonzero(held):
                 self._held.add(self.task_index[i], self.backend.state[i], self.step_count[i])
         stats = self._stats
