@@ -221,7 +221,7 @@ def test_lift_metrics_tell_lifting_from_holding_still():
 
 
 def test_table_contact_sensor_tells_resting_from_lifted_and_gates_the_lift_bonus_on_request():
-    task = get_task("stamp-stamp1")  # its trained policy tips the stamp 50-63 degrees: origin 2.4 cm up, on the table
+    task = get_task("stamp-stamp1")  # its trained policy tips the stamp 28-63 degrees: origin up to 2.6 cm up, on the table
     batch = TrackingBatch([task] * 2, EnvConfig())
     assert not batch.on_table().any()  # after a reset nothing is simulated yet
     batch.backend.qpos[1, batch._object_qpos.start + 2] += 0.3  # the second stamp 30 cm up, falling freely

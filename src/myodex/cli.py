@@ -602,10 +602,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _resume_hint(args: argparse.Namespace) -> str:
-    """For a training command: its last checkpoint and how to go on."""
+    """For a training command (or ``run`` of a training job): its last checkpoint and how to go on."""
     if getattr(args, "run_dir", None) is None or args.command not in ("train", "finetune", "run"):
         return ""
+    from myodex.experiments.jobs import read_job
     from myodex.rl.run_dir import RunDirectory
+
+    if args.command == "run" and read_job(args.run_dir).kind not in ("train", "finetune", "distill"):
+        return ""  # an evaluation or synergy run writes no checkpoints
 
     latest = RunDirectory(args.run_dir).latest_checkpoint() if Path(args.run_dir).exists() else None
     return (f"; last checkpoint {latest}; run the same command again to resume from it" if latest

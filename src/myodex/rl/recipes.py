@@ -99,13 +99,13 @@ _GRASP_INIT = _REACH + ("grasp_init=0.25",)
 # rule or the horizon.
 _LONG = _REACH + ("training_fail_distance=2.0",)
 # Paid for holding the object between the thumb and one or two fingers (MuJoCo contact sensors): stamp-stamp1's
-# policy lifts the stamp 2 cm and loses it, and squeezing harder from demonstrated states slips more, so a grip
-# that carries has to be found by the learner; the joint-space pose terms cannot aim at one (the demonstrated
-# postures penetrate the object and leave the joint ranges).
+# policy never touches the stamp with the thumb (it tips it over), and squeezing harder from demonstrated states
+# slips more, so a grip that carries has to be found by the learner; the joint-space pose terms cannot aim at
+# one (the demonstrated postures penetrate the object and leave the joint ranges).
 _GRIP = _REACH + ("grip_scale=1.0",)
-# Restarts where the policy itself held the object up: stamp-stamp1's policy lifts the stamp for ~20 steps of
-# an episode and loses it; a quarter of the resets at such states (physical grips, unlike the demonstrated
-# states, which drop the object in 5-10 steps) give it the carry to practise.
+# Restarts where the policy itself held the object up (off the table): a policy that lifts the object for part
+# of an episode and loses it gets a quarter of its resets at such states (physical grips, unlike the
+# demonstrated states, which drop the object in 5-10 steps), so it has the carry to practise.
 _HELD = _REACH + ("held_init=0.25",)
 
 # The Adroit (position servos, no muscles, no demonstrated Adroit joints): the levers that need neither, on
