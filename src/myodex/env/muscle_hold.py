@@ -106,6 +106,18 @@ GRASP_START_LEVELS = (0.25, 0.5, 0.75, 1.0)  # fractions of the way from the pre
 RESTING_TOLERANCE = 0.005  # m: the reference object still rests while it is this close to its start
 
 
+def last_resting_frame(task) -> int:
+    """The reference step of the last frame on which the object still rests (at least 1; the horizon
+    when it never moves): where the demonstrated hand holds its grasp before the motion starts."""
+    from myodex.tasks import CONTROL_DT
+
+    times = np.arange(1, task.horizon + 1) * CONTROL_DT
+    displacement = np.linalg.norm(task.reference.object_pose_at(times)[0] - task.reference.init_object_pos, axis=1)
+    moved = displacement > RESTING_TOLERANCE
+    # moved[i] is frame i + 1, so the index of the first moving frame is the last resting frame's number
+    return max(int(np.argmax(moved)), 1) if moved.any() else task.horizon
+
+
 @functools.cache
 def grasp_starts(task_name: str, physics, pregrasp: str) -> np.ndarray:
     """(levels, nq) start postures between the task's pre-grasp and its demonstrated grasp, one per
@@ -119,13 +131,8 @@ def grasp_starts(task_name: str, physics, pregrasp: str) -> np.ndarray:
     task = get_task(task_name)
     model = scene.load_model(task.object, physics)
     start = start_pregrasp(task_name, physics, pregrasp)
-    times = np.arange(1, task.horizon + 1) * CONTROL_DT
-    displacement = np.linalg.norm(task.reference.object_pose_at(times)[0] - task.reference.init_object_pos, axis=1)
-    moved = displacement > RESTING_TOLERANCE
-    # moved[i] is frame i + 1, so the index of the first moving frame is the last resting frame's number
-    last_resting = max(int(np.argmax(moved)), 1) if moved.any() else task.horizon
     robot = slice(0, HAND_DOF)
-    grasp = np.clip(task.reference.hand_qpos_at(last_resting * CONTROL_DT), *model.jnt_range[:HAND_DOF].T)
+    grasp = np.clip(task.reference.hand_qpos_at(last_resting_frame(task) * CONTROL_DT), *model.jnt_range[:HAND_DOF].T)
     postures = []
     for level in GRASP_START_LEVELS:
         qpos = start.copy()
