@@ -1,12 +1,14 @@
-"""Can the MyoHand carry the object along its reference at all, once it holds the demonstrated grasp?
+"""Can the MyoHand carry the object along its reference at all, once it holds a grasp?
 
 Separates the two halves of an unsolved task: *reaching* a grasp from the paper's pre-grasp, and
 *holding and carrying* the object with it. Each episode starts at the last reference frame on which the
-object still rests, with arm and hand at the demonstrated posture of that frame (clipped into the joint
-ranges, moved out of the object: ``muscle_hold.grasp_starts``' last level) and the object at rest;
-open-loop CEM (``myodex.rl.planning``'s scoring and knot parameterisation, the demonstrated shoulder
-as the start guess, +0.2 on the hand-closing muscles) then searches muscle and shoulder commands for
-the rest of the reference. ``--starts pregrasp`` runs the same search from the paper's start at t = 0.
+object still rests, the object at rest, arm and hand at a grasp (``muscle_hold.grasp_starts``' last
+level): ``--starts grasp``, the demonstrated posture of that frame (clipped into the joint ranges,
+moved out of the object); ``synthesised``, the posture ``env/grasp_synthesis`` finds from it (thumb and
+two fingers on the object, opposite); ``pregrasp``, the paper's start at t = 0. Open-loop CEM
+(``myodex.rl.planning``'s scoring and knot parameterisation, the demonstrated shoulder as the start
+guess, +0.2 on the hand-closing muscles) then searches muscle and shoulder commands for the rest of the
+reference.
 
 Per row: S over the searched steps, S on the lifted frames, the highest lift, the steps off the table
 (table contact sensor), and for the best sequence the fraction of the lifted-reference steps with a
@@ -14,7 +16,7 @@ thumb-and-two-finger grip (contact sensors). A carry with no grip and the object
 push or a tip, not a grasp. Prints a table; writes JSON only where ``--out`` says.
 
     python benchmarks/grasp_feasibility.py [--tasks duck-lift,mug-drink3,stamp-stamp1,cup-drink1] \
-        [--starts grasp,pregrasp] [--iterations 15] [--population 64]
+        [--starts grasp,synthesised,pregrasp] [--iterations 15] [--population 64]
 """
 
 from __future__ import annotations
@@ -24,19 +26,16 @@ import dataclasses
 import itertools
 import time
 
-import mujoco
 import numpy as np
 
-from myodex import physics as scene
 from myodex.bench import write_record
 from myodex.env import TrackingBatch
+from myodex.env.grasp_synthesis import synthesised_grasp
 from myodex.env.muscle_hold import closing_actuators, grasp_starts, last_resting_frame
 from myodex.env.rollout import rollout
-from myodex.env.observation import HAND_DOF
 from myodex.env.tracking import ACTION_SIZE, NUM_ARM
 from myodex.rl.planning import PlanConfig, _expand, demonstrated_shoulder, score_sequences
 from myodex.rl.recipes import get_recipe
-from myodex.robots import get_robot
 from myodex.tasks import resolve_tasks
 
 
@@ -73,95 +72,6 @@ def grip_of(batch: TrackingBatch, actions: np.ndarray) -> dict:
             "lifted_steps_played": len(grips)}
 
 
-DIGITS = {"thumb": ("proximal_thumb", "distal_thumb"), "index": ("proxph2", "midph2", "distph2"),
-          "middle": ("proxph3", "midph3", "distph3"), "ring": ("proxph4", "midph4", "distph4"),
-          "little": ("proxph5", "midph5", "distph5")}
-REACH = 0.05  # m: distances are computed up to this far
-TOUCH = 0.002  # m: a digit this close to the object touches it
-SQUEEZE = 0.003  # m of penetration allowed (the contact solver's squeeze)
-
-
-class GraspCost:
-    """Kinematic cost of a MyoHand posture as a grasp of the task's object at rest: the thumb and the two
-    nearest fingers touching it (MuJoCo geom distances), on opposite sides (thumb and finger contact
-    directions from the touched piece's centre), no hand geom deeper than ``SQUEEZE`` in the object or
-    inside the table, and near the demonstrated posture."""
-
-    def __init__(self, model: mujoco.MjModel, qpos: np.ndarray, object_body: int, table_body: int):
-        self.model, self.data, self.qpos = model, mujoco.MjData(model), qpos.copy()
-        geoms = [g for g in range(model.ngeom) if model.geom_contype[g] or model.geom_conaffinity[g]]
-        self.object_geoms = [g for g in geoms if model.geom_bodyid[g] == object_body]
-        self.table_geoms = [g for g in geoms if model.geom_bodyid[g] == table_body]
-        self.hand_geoms = [g for g in geoms if model.geom_bodyid[g] not in (object_body, table_body, 0)]
-        body_of = {g: model.body(model.geom_bodyid[g]).name for g in self.hand_geoms}
-        self.digit_geoms = {k: [g for g in self.hand_geoms if body_of[g] in bodies] for k, bodies in DIGITS.items()}
-        self._fromto = np.zeros(6)
-
-    def _nearest(self, geoms, targets) -> tuple[float, np.ndarray, int]:
-        best = (REACH, np.zeros(3), -1)
-        for g in geoms:
-            for o in targets:
-                distance = mujoco.mj_geomDistance(self.model, self.data, g, o, REACH, self._fromto)
-                if distance < best[0]:
-                    best = (distance, self._fromto[3:].copy(), o)  # the point on the object
-        return best
-
-    def __call__(self, q: np.ndarray) -> tuple[float, dict]:
-        self.data.qpos[:] = self.qpos
-        self.data.qpos[:HAND_DOF] = q
-        mujoco.mj_kinematics(self.model, self.data)
-        nearest = {k: self._nearest(g, self.object_geoms) for k, g in self.digit_geoms.items()}
-        fingers = sorted((nearest[k][0], k) for k in DIGITS if k != "thumb")[:2]
-        gap = lambda d: max(d - TOUCH, 0.0) / 0.01  # in cm
-        cost = gap(nearest["thumb"][0]) ** 2 + sum(gap(d) ** 2 for d, _ in fingers)
-        thumb_point, thumb_piece = nearest["thumb"][1], nearest["thumb"][2]
-        opposition = []
-        for _, finger in fingers:  # opposition: thumb and finger on opposite sides of the touched piece
-            if thumb_piece >= 0 and nearest[finger][2] >= 0:
-                centre = self.data.geom_xpos[thumb_piece]
-                u, v = thumb_point - centre, nearest[finger][1] - centre
-                opposition.append(float(u @ v / (np.linalg.norm(u) * np.linalg.norm(v) + 1e-9)))
-                cost += (1.0 + opposition[-1]) / 2
-        penetration = 0.0
-        for g in self.hand_geoms:
-            for o in self.object_geoms:
-                penetration += max(-mujoco.mj_geomDistance(self.model, self.data, g, o, REACH, self._fromto) - SQUEEZE, 0.0)
-            for o in self.table_geoms:
-                penetration += max(-mujoco.mj_geomDistance(self.model, self.data, g, o, REACH, self._fromto), 0.0)
-        cost += (penetration / 0.001) ** 2 + 0.01 * float(np.sum((q - self.qpos[:HAND_DOF]) ** 2))
-        return cost, {"thumb_mm": 1000 * nearest["thumb"][0], "fingers": [(k, 1000 * d) for d, k in fingers],
-                      "thumb_finger_cosine": opposition,
-                      "penetration_mm": 1000 * penetration}
-
-
-def synthesise_grasp(task, physics_config, pregrasp: str, seed: int = 0, population: int = 96,
-                     iterations: int = 40, log=print) -> tuple[np.ndarray, dict]:
-    """CEM over the arm and hand joints, from the demonstrated grasp of the last resting frame (clipped
-    into the joint ranges, out of the object), for the lowest ``GraspCost``."""
-    model = scene.load_model(task.object, physics_config)
-    start = grasp_starts(task.name, physics_config, pregrasp)[-1]
-    cost = GraspCost(model, start, model.body(task.object).id, model.body(get_robot("myohand").table_body).id)
-    low, high = model.jnt_range[:HAND_DOF].T
-    std = np.full(HAND_DOF, 0.3)
-    std[:3], std[3:NUM_ARM] = 0.02, 0.1  # the arm's root: 2 cm, 0.1 rad
-    mean, rng = start[:HAND_DOF].copy(), np.random.default_rng(seed)
-    best = (np.inf, mean, {})
-    for iteration in range(iterations):
-        samples = np.clip(mean + std * rng.standard_normal((population, HAND_DOF)), low, high)
-        samples[0] = mean
-        scored = [cost(q) for q in samples]
-        order = np.argsort([c for c, _ in scored])
-        if scored[order[0]][0] < best[0]:
-            best = (scored[order[0]][0], samples[order[0]].copy(), scored[order[0]][1])
-        elites = samples[order[: population // 8]]
-        mean, std = elites.mean(axis=0), np.maximum(elites.std(axis=0), 0.005)
-        if log and (iteration + 1) % 10 == 0:
-            log(f"  {task.name} grasp synthesis {iteration + 1}/{iterations}: cost {best[0]:.3f} {best[2]}")
-    qpos = start.copy()
-    qpos[:HAND_DOF] = best[1]
-    return qpos, {"cost": best[0], **best[2]}
-
-
 def search(task, start: str, config: PlanConfig, log) -> dict:
     env = get_recipe("shaped-reach").env_config().for_evaluation()
     env = dataclasses.replace(env, num_threads=1)
@@ -171,7 +81,8 @@ def search(task, start: str, config: PlanConfig, log) -> dict:
         if start == "grasp":
             qpos = grasp_starts(task.name, env.physics, env.pregrasp)[-1]
         else:
-            qpos, synthesis = synthesise_grasp(task, env.physics, env.pregrasp, config.seed, log=log)
+            qpos = grasp_starts(task.name, env.physics, env.pregrasp, "synthesised")[-1]
+            synthesis = synthesised_grasp(task.name, env.physics, env.pregrasp)[1]
         batch = GraspStartBatch([task] * config.population, env, config.seed, qpos, step)
     else:
         step = 0

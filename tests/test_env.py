@@ -337,6 +337,30 @@ def test_grasp_init_starts_at_t0_part_of_the_way_to_the_demonstrated_grasp():
         EnvConfig(reference_init=0.8, grasp_init=0.3)
 
 
+def test_synthesised_grasp_holds_the_stamp_where_the_demonstrated_one_touches_nothing():
+    from myodex import physics
+    from myodex.env.grasp_synthesis import GraspCost
+    from myodex.env.muscle_hold import grasp_starts
+
+    task, config = get_task("stamp-stamp1"), EnvConfig(grasp_init=1.0, grasp_target="synthesised")
+    model = physics.load_model(task.object, config.physics)
+    demonstrated = grasp_starts(task.name, config.physics, config.pregrasp)
+    synthesised = grasp_starts(task.name, config.physics, config.pregrasp, "synthesised")
+    cost = GraspCost(model, demonstrated[-1], model.body(task.object).id, model.body("simpleGraniteTable").id)
+    _, as_demonstrated = cost(demonstrated[-1][:29])
+    assert as_demonstrated["thumb_mm"] > 10  # clipped into the joint ranges, the thumb is off the stamp
+    _, grasp = cost(synthesised[-1][:29])  # repaired out of the object, as training starts there
+    assert grasp["thumb_mm"] < 2.0 and max(grasp["fingers_mm"].values()) < 2.5 and grasp["penetration_mm"] == 0
+    assert max(grasp["thumb_finger_cosine"]) < -0.5  # thumb and fingers on opposite sides of the knob
+    low, high = model.jnt_range[:29].T
+    assert ((synthesised[:, :29] >= low - 1e-9) & (synthesised[:, :29] <= high + 1e-9)).all()
+    np.testing.assert_allclose(synthesised[:, 29:], np.broadcast_to(demonstrated[-1, 29:], synthesised[:, 29:].shape))
+    batch = TrackingBatch([task] * 4, config, seed=0)
+    assert max(np.linalg.norm(synthesised - q, axis=1).min() for q in batch.backend.qpos) < 1e-9
+    with pytest.raises(ValueError, match="grasp_target"):
+        EnvConfig(grasp_target="planned")
+
+
 def test_held_init_restarts_from_states_where_an_episode_held_the_object_up():
     from myodex.env.tracking import HELD_STATES_PER_TASK
 

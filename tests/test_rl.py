@@ -666,7 +666,8 @@ def test_shoulder_noise_starts_at_its_own_std_and_survives_resume_and_reset(tmp_
     assert held.env_config() == dataclasses.replace(reach.env_config(), held_init=0.25)
     every = get_recipe("shaped-grasp-all")
     assert every.env_config() == dataclasses.replace(
-        reach.env_config(), reference_init=0.25, grasp_init=0.25, held_init=0.25, training_fail_distance=2.0,
+        reach.env_config(), reference_init=0.25, grasp_init=0.25, grasp_target="synthesised", held_init=0.25,
+        training_fail_distance=2.0,
         reward=dataclasses.replace(reach.env_config().reward, grip_scale=1.0, lift_off_table=True))
     assert every.ppo_config() == reach.ppo_config()
     adroit = get_recipe("adroit-shaped").env_config()

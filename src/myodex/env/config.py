@@ -90,6 +90,9 @@ class EnvConfig:
     # demonstrated posture of the last resting frame, out of the object (env/muscle_hold.grasp_starts): the
     # solved tasks start at their grasp, stamp and cup 2.3-2.9 rad from it (benchmarks/demonstrated_grasp.py).
     grasp_init: float = 0.0
+    # The grasp those starts lead to: "demonstrated" (clipped and repaired; on stamp-stamp1 it touches nothing)
+    # or "synthesised" (env/grasp_synthesis: thumb and two fingers on the object, opposite, inside the ranges)
+    grasp_target: Literal["demonstrated", "synthesised"] = "demonstrated"
     # Fraction of resets (training only) at a state this batch's own episodes reached with the object held
     # up along a lifted reference (object and target at least lift_height above the start, the object off
     # the table: a tipped one is not held), drawn per task
@@ -135,6 +138,8 @@ class EnvConfig:
             raise ValueError("target_lookahead must be a non-empty tuple of non-negative step offsets")
         if not 0.0 <= self.reference_init <= 1.0:
             raise ValueError("reference_init is a fraction of resets and must be in [0, 1]")
+        if self.grasp_target not in ("demonstrated", "synthesised"):
+            raise ValueError(f"grasp_target must be 'demonstrated' or 'synthesised', got {self.grasp_target!r}")
         if self.grasp_init < 0 or self.held_init < 0 or self.reference_init + self.grasp_init + self.held_init > 1:
             raise ValueError("grasp_init and held_init are fractions of resets: >= 0, and reference_init + "
                              "grasp_init + held_init at most 1")

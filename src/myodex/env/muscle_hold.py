@@ -119,12 +119,13 @@ def last_resting_frame(task) -> int:
 
 
 @functools.cache
-def grasp_starts(task_name: str, physics, pregrasp: str) -> np.ndarray:
-    """(levels, nq) start postures between the task's pre-grasp and its demonstrated grasp, one per
-    ``GRASP_START_LEVELS``: arm and hand moved that fraction of the way to the demonstrated posture
-    (clipped into the ranges) of the last reference frame on which the object still rests, then out of
-    the object (``repair_posture``; the object stays at rest). Demonstrated there, the fingers sit
-    7-26 mm inside the object (a kinematic squeeze); repaired, they touch it."""
+def grasp_starts(task_name: str, physics, pregrasp: str, target: str = "demonstrated") -> np.ndarray:
+    """(levels, nq) start postures between the task's pre-grasp and a grasp, one per
+    ``GRASP_START_LEVELS``: arm and hand moved that fraction of the way to the grasp, then out of the
+    object (``repair_posture``; the object stays at rest). ``target="demonstrated"``: the demonstrated
+    posture (clipped into the ranges) of the last reference frame on which the object still rests;
+    there the fingers sit 7-26 mm inside the object (a kinematic squeeze), repaired they touch it, or
+    not (stamp-stamp1). ``"synthesised"``: ``grasp_synthesis.synthesised_grasp``, searched from it."""
     from myodex import physics as scene
     from myodex.tasks import CONTROL_DT, get_task
 
@@ -132,7 +133,14 @@ def grasp_starts(task_name: str, physics, pregrasp: str) -> np.ndarray:
     model = scene.load_model(task.object, physics)
     start = start_pregrasp(task_name, physics, pregrasp)
     robot = slice(0, HAND_DOF)
-    grasp = np.clip(task.reference.hand_qpos_at(last_resting_frame(task) * CONTROL_DT), *model.jnt_range[:HAND_DOF].T)
+    if target == "synthesised":
+        from myodex.env.grasp_synthesis import synthesised_grasp
+
+        grasp = synthesised_grasp(task_name, physics, pregrasp)[0][robot]
+    elif target == "demonstrated":
+        grasp = np.clip(task.reference.hand_qpos_at(last_resting_frame(task) * CONTROL_DT), *model.jnt_range[robot].T)
+    else:
+        raise ValueError(f"grasp target must be 'demonstrated' or 'synthesised', got {target!r}")
     postures = []
     for level in GRASP_START_LEVELS:
         qpos = start.copy()

@@ -189,8 +189,9 @@ class TrackingBatch:
         self._lifted_frames = lifted.sum(axis=1)[self.task_index]
         self._lookahead = np.array(self.config.target_lookahead)
         if self.config.grasp_init > 0:  # (tasks, levels, nq)
-            self._grasp_starts = np.array([grasp_starts(t.name, self.config.physics, self.config.pregrasp)
-                                           for t in self.unique_tasks])
+            self._grasp_starts = np.array([
+                grasp_starts(t.name, self.config.physics, self.config.pregrasp, self.config.grasp_target)
+                for t in self.unique_tasks])
         if self.config.arm_action == "object":  # (tasks, steps, 6) shoulder targets at action 0
             model = self.backend.models[0]
             arm = [object_following_arm(model, model.joint(ARM_ROOT_JOINT).id, start[:NUM_ARM], p + self._object_rest, q)

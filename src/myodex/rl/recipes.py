@@ -108,14 +108,16 @@ _GRIP = _REACH + ("grip_scale=1.0",)
 # demonstrated states, which drop the object in 5-10 steps), so it has the carry to practise.
 _HELD = _REACH + ("held_init=0.25",)
 # Every grasp lever at once (the issue: "expect to need several levers together"), each answering one
-# measured failure of stamp-stamp1 / cup-drink1 under 'shaped-reach': starts near the demonstrated grasp
-# (the hand starts 2.3-2.9 rad from it), the grip term (its policy never touched the stamp with the thumb),
-# the lift bonus only off the table (it was paid for tipping the stamp onto its edge), restarts where the
-# policy held the object off the table (to practise the carry), long training episodes (the cup's reference
-# leaves at step ~22). Reference-state init drops to a quarter (those states drop the object in 5-10
+# measured failure of stamp-stamp1 / cup-drink1 under 'shaped-reach': starts near a synthesised grasp (the
+# hand starts 2.3-2.9 rad from the demonstrated one, which, clipped into the joint ranges, holds nothing:
+# on stamp-stamp1 the thumb is 24 mm off the stamp and a search from it only tips the stamp, while from the
+# synthesised grasp it lifts it off the table; benchmarks/grasp_feasibility.py), the grip term (its policy
+# never touched the stamp with the thumb), the lift bonus only off the table (it was paid for tipping the
+# stamp onto its edge), restarts where the policy held the object off the table (to practise the carry),
+# long training episodes (the cup's reference leaves at step ~22). Reference-state init drops to a quarter (those states drop the object in 5-10
 # steps), so a quarter of the resets stay at the pre-grasp the evaluation starts from.
-_GRASP_ALL = _REACH + ("reference_init=0.25", "grasp_init=0.25", "held_init=0.25", "grip_scale=1.0",
-                       "lift_off_table=true", "training_fail_distance=2.0")
+_GRASP_ALL = _REACH + ("reference_init=0.25", "grasp_init=0.25", "grasp_target=synthesised", "held_init=0.25",
+                       "grip_scale=1.0", "lift_off_table=true", "training_fail_distance=2.0")
 
 # The Adroit (position servos, no muscles, no demonstrated Adroit joints): the levers that need neither, on
 # shaped-harder's PPO updates: lifted-phase and broad tracking, no effort term, the lift curriculum, the grip
@@ -172,10 +174,11 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("shaped-held", "'shaped-reach' with a quarter of the training resets at states where its own episodes "
                           "held the object up along a lifted reference (the last 256 per task)",
            env=_HELD, ppo=_REACH_PPO),
-    Recipe("shaped-grasp-all", "'shaped-reach' with every grasp lever: a quarter of the resets each near the "
-                               "demonstrated grasp, where its own episodes held the object off the table, at "
-                               "reference states and at the pre-grasp; the grip term; the lift bonus only off the "
-                               "table; training episodes that go on when the reference leaves",
+    Recipe("shaped-grasp-all", "'shaped-reach' with every grasp lever: a quarter of the resets each near a "
+                               "synthesised grasp (thumb and two fingers on the object), where its own episodes "
+                               "held the object off the table, at reference states and at the pre-grasp; the grip "
+                               "term; the lift bonus only off the table; training episodes that go on when the "
+                               "reference leaves",
            env=_GRASP_ALL, ppo=_REACH_PPO),
     Recipe("adroit-shaped", "the Adroit with the levers that need no muscles or demonstrated joints: lifted-phase and "
                             "broad tracking, no effort, the lift curriculum, the grip term, restarts where it held "

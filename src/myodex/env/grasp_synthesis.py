@@ -1,0 +1,110 @@
+"""Grasp synthesis: a MyoHand posture that holds the task's object between the thumb and two fingers.
+
+The demonstrated grasps cannot serve as targets on every task: clipped into the MyoHand's joint ranges
+(10 of 23 hand joints of the stamp-stamp1 and cup-drink1 grasps sit at a limit) and moved out of the
+object, stamp-stamp1's touches nothing, and from it a search over muscle commands only tips the stamp
+(``benchmarks/grasp_feasibility.py``). This search starts there and moves arm and hand (kinematics only,
+inside the joint ranges) to the lowest ``GraspCost``: the thumb and the two nearest fingers touching the
+object (MuJoCo geom distances), thumb and fingers on opposite sides of the piece the thumb touches, no
+hand geom deeper than ``SQUEEZE`` in the object or inside the table, and near the demonstrated posture.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import mujoco
+import numpy as np
+
+from myodex.env.observation import HAND_DOF, NUM_ARM
+
+DIGITS = {"thumb": ("proximal_thumb", "distal_thumb"), "index": ("proxph2", "midph2", "distph2"),
+          "middle": ("proxph3", "midph3", "distph3"), "ring": ("proxph4", "midph4", "distph4"),
+          "little": ("proxph5", "midph5", "distph5")}
+REACH = 0.05  # m: geom distances are computed up to this far
+TOUCH = 0.002  # m: a digit this close to the object touches it
+SQUEEZE = 0.003  # m of hand-object penetration allowed (what the contact solver squeezes)
+POSTURE_WEIGHT = 0.01  # per rad^2 from the demonstrated posture: among equal grasps, the nearest
+SEARCH = {"population": 96, "iterations": 30, "hand_std": 0.3, "translation_std": 0.02, "rotation_std": 0.1}
+
+
+class GraspCost:
+    """Cost of a robot posture (arm + hand joints) as a grasp of the object at rest, and its parts."""
+
+    def __init__(self, model: mujoco.MjModel, qpos: np.ndarray, object_body: int, table_body: int):
+        self.model, self.data, self.qpos = model, mujoco.MjData(model), qpos.copy()
+        geoms = [g for g in range(model.ngeom) if model.geom_contype[g] or model.geom_conaffinity[g]]
+        self.object_geoms = [g for g in geoms if model.geom_bodyid[g] == object_body]
+        self.table_geoms = [g for g in geoms if model.geom_bodyid[g] == table_body]
+        self.hand_geoms = [g for g in geoms if model.geom_bodyid[g] not in (object_body, table_body, 0)]
+        body_of = {g: model.body(model.geom_bodyid[g]).name for g in self.hand_geoms}
+        self.digit_geoms = {k: [g for g in self.hand_geoms if body_of[g] in bodies] for k, bodies in DIGITS.items()}
+        self._fromto = np.zeros(6)
+
+    def _distance(self, geom: int, other: int) -> float:
+        return mujoco.mj_geomDistance(self.model, self.data, geom, other, REACH, self._fromto)
+
+    def _nearest(self, geoms: list[int]) -> tuple[float, np.ndarray, int]:
+        """Distance from the nearest of ``geoms`` to the object, the point on the object, the object geom."""
+        best = (REACH, np.zeros(3), -1)
+        for g in geoms:
+            for o in self.object_geoms:
+                distance = self._distance(g, o)
+                if distance < best[0]:
+                    best = (distance, self._fromto[3:].copy(), o)
+        return best
+
+    def __call__(self, robot_qpos: np.ndarray) -> tuple[float, dict]:
+        self.data.qpos[:] = self.qpos
+        self.data.qpos[:HAND_DOF] = robot_qpos
+        mujoco.mj_kinematics(self.model, self.data)
+        nearest = {k: self._nearest(g) for k, g in self.digit_geoms.items()}
+        fingers = sorted((nearest[k][0], k) for k in DIGITS if k != "thumb")[:2]
+        gap_cm = lambda d: max(d - TOUCH, 0.0) / 0.01
+        cost = gap_cm(nearest["thumb"][0]) ** 2 + sum(gap_cm(d) ** 2 for d, _ in fingers)
+        thumb_point, thumb_piece = nearest["thumb"][1], nearest["thumb"][2]
+        opposition = []
+        for _, finger in fingers:  # cosine of thumb and finger contact directions from the piece's centre
+            if thumb_piece >= 0 and nearest[finger][2] >= 0:
+                u, v = thumb_point - self.data.geom_xpos[thumb_piece], nearest[finger][1] - self.data.geom_xpos[thumb_piece]
+                opposition.append(float(u @ v / (np.linalg.norm(u) * np.linalg.norm(v) + 1e-9)))
+                cost += (1.0 + opposition[-1]) / 2
+        penetration = sum(max(-self._distance(g, o) - SQUEEZE, 0.0) for g in self.hand_geoms for o in self.object_geoms)
+        penetration += sum(max(-self._distance(g, o), 0.0) for g in self.hand_geoms for o in self.table_geoms)
+        cost += (penetration / 0.001) ** 2 + POSTURE_WEIGHT * float(np.sum((robot_qpos - self.qpos[:HAND_DOF]) ** 2))
+        return cost, {"thumb_mm": 1000 * nearest["thumb"][0], "fingers_mm": {k: 1000 * d for d, k in fingers},
+                      "thumb_finger_cosine": opposition, "penetration_mm": 1000 * penetration}
+
+
+@functools.cache
+def synthesised_grasp(task_name: str, physics, pregrasp: str, seed: int = 0) -> tuple[np.ndarray, dict]:
+    """(nq,) posture with the object at rest, and its ``GraspCost`` parts: CEM over the arm's root and the
+    hand joints (inside their ranges) from the demonstrated grasp of the last resting frame, out of the
+    object. Deterministic for a seed; about 10 s per task on one core."""
+    from myodex import physics as scene
+    from myodex.env.muscle_hold import grasp_starts
+    from myodex.robots import get_robot
+    from myodex.tasks import get_task
+
+    task = get_task(task_name)
+    model = scene.load_model(task.object, physics)
+    start = grasp_starts(task_name, physics, pregrasp)[-1]
+    cost = GraspCost(model, start, model.body(task.object).id, model.body(get_robot("myohand").table_body).id)
+    low, high = model.jnt_range[:HAND_DOF].T
+    std = np.full(HAND_DOF, SEARCH["hand_std"])
+    std[:3], std[3:NUM_ARM] = SEARCH["translation_std"], SEARCH["rotation_std"]
+    mean, rng = start[:HAND_DOF].copy(), np.random.default_rng(seed)
+    population = SEARCH["population"]
+    best_cost, best, parts = np.inf, mean, {}
+    for _ in range(SEARCH["iterations"]):
+        samples = np.clip(mean + std * rng.standard_normal((population, HAND_DOF)), low, high)
+        samples[0] = mean
+        scored = [cost(q) for q in samples]
+        order = np.argsort([c for c, _ in scored])
+        if scored[order[0]][0] < best_cost:
+            best_cost, best, parts = scored[order[0]][0], samples[order[0]].copy(), scored[order[0]][1]
+        elites = samples[order[: population // 8]]
+        mean, std = elites.mean(axis=0), np.maximum(elites.std(axis=0), 0.005)
+    qpos = start.copy()
+    qpos[:HAND_DOF] = best
+    return qpos, {"cost": float(best_cost), **parts}
