@@ -11,9 +11,10 @@ guess, +0.2 on the hand-closing muscles) then searches muscle and shoulder comma
 reference.
 
 Per row: S over the searched steps, S on the lifted frames, the highest lift, the steps off the table
-(table contact sensor), and for the best sequence the fraction of the lifted-reference steps with a
-thumb-and-two-finger grip (contact sensors). A carry with no grip and the object on the table is a
-push or a tip, not a grasp. Prints a table; writes JSON only where ``--out`` says.
+(table contact sensor), and for the best sequence, over the steps where the reference is lifted: the mean
+grip term (1 with the thumb and two fingers on the object, 0.5 with the thumb and one), the fraction with
+the thumb on it, and the fraction with the object on the table (contact sensors). A carry with the object
+on the table is a push or a tip, not a grasp. Prints a table; writes JSON only where ``--out`` says.
 
     python benchmarks/grasp_feasibility.py [--tasks duck-lift,mug-drink3,stamp-stamp1,cup-drink1] \
         [--starts grasp,synthesised,pregrasp] [--iterations 15] [--population 64]
@@ -54,22 +55,24 @@ class GraspStartBatch(TrackingBatch):
 
 
 def grip_of(batch: TrackingBatch, actions: np.ndarray) -> dict:
-    """Replay one sequence in every env (the physics is deterministic) and read env 0: the grip and the
-    table contact on the steps where the reference is lifted."""
+    """Replay one sequence in every env (the physics is deterministic) and read env 0 on the steps where
+    the reference is lifted: the grip term (1: thumb and two fingers on the object, 0.5: thumb and one),
+    whether the thumb touches, whether the object touches the table."""
     batch.reset(np.arange(batch.num_envs))
     tiled = np.repeat(actions[None], batch.num_envs, axis=0)
     step = itertools.count()
-    grips, on_table = [], []
+    grip, thumb, on_table = [], [], []
     for done in rollout(batch, lambda _: batch.step(tiled[:, next(step)]), steps=len(actions)):
         if not done.first_episode[0]:
             break
         target, _ = batch.target_pose(batch.step_count)
         if target[0, 2] >= batch._lift_threshold[0]:
-            grips.append(batch.grip()[0] >= 1.0)
+            grip.append(batch.grip()[0])
+            thumb.append(batch.backend.sensordata[0, batch._grip_columns[0]] > 0)
             on_table.append(bool(batch.on_table()[0]))
-    lifted = max(len(grips), 1)
-    return {"grip_fraction": float(np.sum(grips) / lifted), "on_table_fraction": float(np.sum(on_table) / lifted),
-            "lifted_steps_played": len(grips)}
+    mean = lambda values: float(np.mean(values)) if values else 0.0
+    return {"mean_grip": mean(grip), "thumb_fraction": mean(thumb), "on_table_fraction": mean(on_table),
+            "lifted_steps_played": len(grip)}
 
 
 def search(task, start: str, config: PlanConfig, log) -> dict:
@@ -139,7 +142,7 @@ def main() -> None:
     log = (lambda _: None) if args.quiet else (lambda line: print(line, flush=True))
     rows = []
     header = (f"{'task':14s} {'start':8s} {'from step':>9s} {'S':>6s} {'lifted S':>8s} {'max lift':>9s} "
-              f"{'off table':>9s} {'grip':>5s} {'on table':>8s} {'min':>5s}")
+              f"{'off table':>9s} {'grip':>5s} {'thumb':>5s} {'on table':>8s} {'min':>5s}")
     for task in resolve_tasks(args.tasks):
         for start in starts:
             rows.append(search(task, start, config, log))
@@ -147,7 +150,7 @@ def main() -> None:
     for row in rows:
         print(f"{row['task']:14s} {row['start']:8s} {row['start_step']:9d} {row['success']:6.3f} "
               f"{row['lifted_success']:8.3f} {row['max_lift_cm']:7.1f}cm {row['steps_off_table']:9d} "
-              f"{row['grip_fraction']:5.2f} {row['on_table_fraction']:8.2f} {row['seconds'] / 60:5.1f}")
+              f"{row['mean_grip']:5.2f} {row['thumb_fraction']:5.2f} {row['on_table_fraction']:8.2f} {row['seconds'] / 60:5.1f}")
     write_record(args.out, {"plan_config": dataclasses.asdict(config), "rows": rows})
 
 

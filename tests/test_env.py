@@ -341,12 +341,13 @@ def test_synthesised_grasp_holds_the_stamp_where_the_demonstrated_one_touches_no
     from myodex import physics
     from myodex.env.grasp_synthesis import GraspCost
     from myodex.env.muscle_hold import grasp_starts
+    from myodex.robots import get_robot
 
     task, config = get_task("stamp-stamp1"), EnvConfig(grasp_init=1.0, grasp_target="synthesised")
     model = physics.load_model(task.object, config.physics)
     demonstrated = grasp_starts(task.name, config.physics, config.pregrasp)
     synthesised = grasp_starts(task.name, config.physics, config.pregrasp, "synthesised")
-    cost = GraspCost(model, demonstrated[-1], model.body(task.object).id, model.body("simpleGraniteTable").id)
+    cost = GraspCost(model, demonstrated[-1], model.body(task.object).id, get_robot("myohand"))
     _, as_demonstrated = cost(demonstrated[-1][:29])
     assert as_demonstrated["thumb_mm"] > 10  # clipped into the joint ranges, the thumb is off the stamp
     _, grasp = cost(synthesised[-1][:29])  # repaired out of the object, as training starts there

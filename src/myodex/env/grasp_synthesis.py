@@ -18,9 +18,7 @@ import numpy as np
 
 from myodex.env.observation import HAND_DOF, NUM_ARM
 
-DIGITS = {"thumb": ("proximal_thumb", "distal_thumb"), "index": ("proxph2", "midph2", "distph2"),
-          "middle": ("proxph3", "midph3", "distph3"), "ring": ("proxph4", "midph4", "distph4"),
-          "little": ("proxph5", "midph5", "distph5")}
+DIGITS = ("thumb", "index", "middle", "ring", "little")  # the order of Robot.grip_digits
 REACH = 0.05  # m: geom distances are computed up to this far
 TOUCH = 0.002  # m: a digit this close to the object touches it
 SQUEEZE = 0.003  # m of hand-object penetration allowed (what the contact solver squeezes)
@@ -31,14 +29,16 @@ SEARCH = {"population": 96, "iterations": 30, "hand_std": 0.3, "translation_std"
 class GraspCost:
     """Cost of a robot posture (arm + hand joints) as a grasp of the object at rest, and its parts."""
 
-    def __init__(self, model: mujoco.MjModel, qpos: np.ndarray, object_body: int, table_body: int):
+    def __init__(self, model: mujoco.MjModel, qpos: np.ndarray, object_body: int, robot):
         self.model, self.data, self.qpos = model, mujoco.MjData(model), qpos.copy()
+        table_body = model.body(robot.table_body).id
         geoms = [g for g in range(model.ngeom) if model.geom_contype[g] or model.geom_conaffinity[g]]
         self.object_geoms = [g for g in geoms if model.geom_bodyid[g] == object_body]
         self.table_geoms = [g for g in geoms if model.geom_bodyid[g] == table_body]
         self.hand_geoms = [g for g in geoms if model.geom_bodyid[g] not in (object_body, table_body, 0)]
-        body_of = {g: model.body(model.geom_bodyid[g]).name for g in self.hand_geoms}
-        self.digit_geoms = {k: [g for g in self.hand_geoms if body_of[g] in bodies] for k, bodies in DIGITS.items()}
+        # each digit: its grip sensor's body and every body below it (as the grip term counts contacts)
+        self.digit_geoms = {name: [g for g in self.hand_geoms if _below(model, model.geom_bodyid[g], model.body(digit).id)]
+                            for name, digit in zip(DIGITS, robot.grip_digits)}
         self._fromto = np.zeros(6)
 
     def _distance(self, geom: int, other: int) -> float:
@@ -59,7 +59,7 @@ class GraspCost:
         self.data.qpos[:HAND_DOF] = robot_qpos
         mujoco.mj_kinematics(self.model, self.data)
         nearest = {k: self._nearest(g) for k, g in self.digit_geoms.items()}
-        fingers = sorted((nearest[k][0], k) for k in DIGITS if k != "thumb")[:2]
+        fingers = sorted((nearest[k][0], k) for k in DIGITS[1:])[:2]
         gap_cm = lambda d: max(d - TOUCH, 0.0) / 0.01
         cost = gap_cm(nearest["thumb"][0]) ** 2 + sum(gap_cm(d) ** 2 for d, _ in fingers)
         thumb_point, thumb_piece = nearest["thumb"][1], nearest["thumb"][2]
@@ -76,6 +76,14 @@ class GraspCost:
                       "thumb_finger_cosine": opposition, "penetration_mm": 1000 * penetration}
 
 
+def _below(model: mujoco.MjModel, body: int, ancestor: int) -> bool:
+    while body > 0:
+        if body == ancestor:
+            return True
+        body = model.body_parentid[body]
+    return False
+
+
 @functools.cache
 def synthesised_grasp(task_name: str, physics, pregrasp: str, seed: int = 0) -> tuple[np.ndarray, dict]:
     """(nq,) posture with the object at rest, and its ``GraspCost`` parts: CEM over the arm's root and the
@@ -89,7 +97,7 @@ def synthesised_grasp(task_name: str, physics, pregrasp: str, seed: int = 0) -> 
     task = get_task(task_name)
     model = scene.load_model(task.object, physics)
     start = grasp_starts(task_name, physics, pregrasp)[-1]
-    cost = GraspCost(model, start, model.body(task.object).id, model.body(get_robot("myohand").table_body).id)
+    cost = GraspCost(model, start, model.body(task.object).id, get_robot("myohand"))
     low, high = model.jnt_range[:HAND_DOF].T
     std = np.full(HAND_DOF, SEARCH["hand_std"])
     std[:3], std[3:NUM_ARM] = SEARCH["translation_std"], SEARCH["rotation_std"]
