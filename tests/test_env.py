@@ -332,6 +332,8 @@ def test_grasp_init_starts_at_t0_part_of_the_way_to_the_demonstrated_grasp():
     at_zero = mixed.step_count == 0
     near = np.array([np.linalg.norm(starts - q, axis=1).min() < 1e-9 for q in mixed.backend.qpos])
     assert 0.3 < 1 - at_zero.mean() < 0.7 and 0.1 < near.mean() < 0.4 and not (near & ~at_zero).any()
+    kinds = np.array([mixed.episode_metrics(i)["start"] for i in range(64)])  # what the training monitor splits by
+    assert (kinds == np.where(near, "grasp", np.where(at_zero, "pregrasp", "reference"))).all()
     assert EnvConfig(reference_init=0.5, grasp_init=0.25).for_evaluation().grasp_init == 0.0
     with pytest.raises(ValueError, match="grasp_init"):
         EnvConfig(reference_init=0.8, grasp_init=0.3)
@@ -377,6 +379,7 @@ def test_held_init_restarts_from_states_where_an_episode_held_the_object_up():
     saved = batch.backend.state.copy()
     batch.reset(np.arange(3))
     assert set(batch.step_count) <= set(lifted_steps)  # each at a step where the duck was held up
+    assert {batch.episode_metrics(i)["start"] for i in range(3)} == {"held"}
     for i, step in enumerate(batch.step_count):  # at exactly the state that step had
         target, _ = batch.target_pose(np.array([step]))
         np.testing.assert_allclose(batch.geometry().object_pos[i], target[0], atol=1e-9)

@@ -697,6 +697,21 @@ def test_training_episodes_log_their_reward_terms_per_task():
     assert terms == set(env.reward.scales())  # every term, so a run shows where its return came from
     assert recorded["train_task/mouse-lift/reward/tracking"] == pytest.approx(infos[0]["episode_metrics"]["reward/tracking"])
     assert recorded["train_task/mouse-lift/episode_length"] == 1.0
+    assert not any(key.startswith("train_start/") for key in recorded)  # one start kind: no breakdown
+    mixed = dataclasses.replace(env, reference_init=0.5)  # training episodes from two kinds of start
+    vec = MyoDexVecEnv([get_task("mouse-lift")] * 8, mixed, seed=0)
+    vec.reset()
+    _, _, _, infos = vec.step(np.zeros((8, vec.action_space.shape[0]), dtype=np.float32))
+    episodes = [info["episode_metrics"] for info in infos]
+    assert {m["start"] for m in episodes} == {"pregrasp", "reference"}
+    recorded.clear()
+    monitor.locals = {"infos": infos}
+    monitor._on_step()
+    monitor._on_rollout_end()
+    for start in ("pregrasp", "reference"):
+        these = [m for m in episodes if m["start"] == start]
+        assert recorded[f"train_start/mouse-lift/{start}/episodes"] == len(these)
+        assert recorded[f"train_start/mouse-lift/{start}/max_lift"] == pytest.approx(np.mean([m["max_lift"] for m in these]))
 
 
 def test_lift_curriculum_raises_the_object_weight_and_evaluation_uses_the_real_one(tmp_path):

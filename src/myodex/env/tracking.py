@@ -32,6 +32,9 @@ WRIST_BODY = ROBOTS["myohand"].wrist_body  # myosuite's wrist reference for the 
 OFF_TABLE_HEIGHT = 0.01  # m above its start height from which the object counts as off the table
 HELD_STATES_PER_TASK = 256  # held_init draws from the last states of this many, per task (random replacement)
 GRIP_FINGERS = 2  # fingers opposing the thumb for a full grip (``TrackingBatch.grip``)
+# Where a training episode starts (``reset``; in its episode metrics): the pre-grasp at t = 0 (evaluation's
+# only start), a reference state (reference_init), near a grasp (grasp_init), a held state (held_init)
+START_KINDS = ("pregrasp", "reference", "grasp", "held")
 EXPECTATION_NODES = 16  # Gauss-Hermite nodes per action dimension for expected_controls
 
 
@@ -118,6 +121,7 @@ class TrackingBatch:
             "max_lift", "off_table_steps", "lifted_success_steps")}
         self._term_sums: dict[str, np.ndarray] = {}
         self._held = HeldStates(len(self.unique_tasks), self.backend.state.shape[1], seed)
+        self._start_kind = np.zeros(self.num_envs, dtype=int)  # index into START_KINDS, per env
         self.reset(np.arange(self.num_envs))
         self.observe()
 
@@ -233,6 +237,9 @@ class TrackingBatch:
             for k, i in enumerate(env_ids):
                 if start[k] == 0 and not near_grasp[k] and self._rngs[i].random() < given_pregrasp:
                     held[k] = self._held.count(self.task_index[i]) > 0
+        kind = np.where(held, START_KINDS.index("held"), np.where(near_grasp, START_KINDS.index("grasp"),
+                                                                  np.where(start > 0, START_KINDS.index("reference"), 0)))
+        self._start_kind[env_ids] = kind
         if self.config.init_qpos_noise > 0:
             dofs = self.robot.robot_dofs
             noise = np.array([self._rngs[i].uniform(-1, 1, dofs) for i in env_ids]).reshape(len(env_ids), dofs)
@@ -506,7 +513,8 @@ class TrackingBatch:
         Lift metrics tell manipulating from sliding: ``max_lift`` (m above the start height),
         ``steps_off_table`` (steps at least ``OFF_TABLE_HEIGHT`` up and not touching the table: an object
         tipped onto its edge rises too, but stays on the table) and ``lifted_success`` (S over the reference frames at
-        least ``lift_height`` up; NaN when the reference never lifts).
+        least ``lift_height`` up; NaN when the reference never lifts). ``start``: which ``START_KINDS`` the
+        episode began at (training mixes them; evaluation is always the pre-grasp).
         """
         stats = self._stats
         simulated = max(stats["simulated_steps"][env_id], 1.0)
@@ -523,6 +531,7 @@ class TrackingBatch:
             if self._lifted_frames[env_id] else float("nan"),
             "return": float(stats["return"][env_id]),
             "episode_length": int(self.step_count[env_id]),
+            "start": START_KINDS[self._start_kind[env_id]],
         }
         for name, values in self._term_sums.items():
             metrics[f"reward/{name}"] = float(values[env_id])

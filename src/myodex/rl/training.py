@@ -106,6 +106,13 @@ class _TrainingMonitor(BaseCallback):
             for key in ("success", "object_error", "orientation_error", "max_lift", "steps_off_table",
                         "episode_length", *self.reward_keys):
                 self.logger.record(f"train_task/{task}/{key}", float(np.mean([m[key] for m in ms])))
+            starts = sorted({m["start"] for m in ms})
+            if len(starts) > 1:  # mixed starts: does what the policy does from the others reach the pre-grasp's?
+                for start in starts:
+                    these = [m for m in ms if m["start"] == start]
+                    self.logger.record(f"train_start/{task}/{start}/episodes", len(these))
+                    for key in ("success", "max_lift", "steps_off_table", "reward/grip", "reward/lift"):
+                        self.logger.record(f"train_start/{task}/{start}/{key}", float(np.mean([m[key] for m in these])))
         if everything:
             self.logger.record("train/success", float(np.mean([m["success"] for m in everything])))
             self.logger.record("train/physics_failure_rate", float(np.mean([m["physics_failure"] for m in everything])))
