@@ -171,7 +171,8 @@ def test_bad_inputs_raise_clear_errors():
     with pytest.raises(ValueError, match=r"robot must be one of \['adroit', 'myohand'\]"):
         EnvConfig(robot="shadow")
     for option, value in (("muscle_action", "hold"), ("observe_activations", True), ("reference_init", 0.5),
-                          ("hand_pose_scale", 1.0), ("coarse_hand_pose_scale", 1.0), ("grasp_init", 0.25), ("reset", "approach"),
+                          ("hand_pose_scale", 1.0), ("coarse_hand_pose_scale", 1.0), ("grasp_init", 0.25),
+                          ("reset", "approach"),
                           ("arm_action_scale", 0.5)):
         with pytest.raises(ValueError, match="needs the MyoHand"):
             myodex.make_env("duck-lift", robot="adroit", **{option: value})
@@ -179,6 +180,24 @@ def test_bad_inputs_raise_clear_errors():
         myodex.make_env("duck-lift", robot="adroit", pregrasp="shipped")
     with pytest.raises(ValueError, match="position_action"):
         EnvConfig(robot="adroit", position_action="absolute")
+
+
+def test_starts_near_a_synthesised_grasp_work_on_the_adroit():
+    from myodex.env.grasp_synthesis import GraspCost
+    from myodex.env.muscle_hold import GRASP_START_LEVELS, grasp_starts, robot_start
+
+    task, config = get_task("stamp-stamp1"), EnvConfig(robot="adroit", grasp_init=1.0, grasp_target="synthesised")
+    model = physics.load_model(task.object, config.physics, "adroit")
+    pregrasp = robot_start(task.name, config.physics, config.pregrasp, "adroit")
+    levels = grasp_starts(task.name, config.physics, config.pregrasp, "synthesised", "adroit")
+    assert levels.shape == (len(GRASP_START_LEVELS), model.nq)
+    cost = GraspCost(model, pregrasp, model.body(task.object).id, ROBOTS["adroit"])
+    _, at_pregrasp = cost(pregrasp[:30])
+    _, grasp = cost(levels[-1][:30])
+    assert max(at_pregrasp["fingers_mm"].values()) > 5  # the retargeted pre-grasp: the fingers short of the stamp
+    assert grasp["thumb_mm"] < 2.0 and max(grasp["fingers_mm"].values()) < 2.0 and grasp["penetration_mm"] == 0
+    batch = TrackingBatch([task] * 4, config, seed=0)
+    assert max(np.linalg.norm(levels - q, axis=1).min() for q in batch.backend.qpos) < 1e-9
 
 
 def test_task_sets_and_gym_ids():

@@ -182,7 +182,8 @@ class EnvConfig:
             "arm_action_scale": self.arm_action_scale != 1.0, "arm_action='object'": self.arm_action != "pregrasp",
             "reset='approach'": self.reset == "approach",
             "reference_init (demonstrated MyoHand joints)": self.reference_init > 0,
-            "grasp_init (demonstrated MyoHand joints)": self.grasp_init > 0,
+            "grasp_init toward the demonstrated grasp (MyoHand joints; grasp_target='synthesised' works on any robot)":
+                self.grasp_init > 0 and self.grasp_target == "demonstrated",
             "hand_pose_scale (demonstrated MyoHand joints)": self.reward.hand_pose_scale != 0,
             "coarse_hand_pose_scale (demonstrated MyoHand joints)": self.reward.coarse_hand_pose_scale != 0,
         }

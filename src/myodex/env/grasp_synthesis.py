@@ -16,7 +16,7 @@ import functools
 import mujoco
 import numpy as np
 
-from myodex.env.observation import HAND_DOF, NUM_ARM
+from myodex.env.observation import NUM_ARM
 
 DIGITS = ("thumb", "index", "middle", "ring", "little")  # the order of Robot.grip_digits
 REACH = 0.05  # m: geom distances are computed up to this far
@@ -31,6 +31,7 @@ class GraspCost:
 
     def __init__(self, model: mujoco.MjModel, qpos: np.ndarray, object_body: int, robot):
         self.model, self.data, self.qpos = model, mujoco.MjData(model), qpos.copy()
+        self.dofs = robot.robot_dofs
         table_body = model.body(robot.table_body).id
         geoms = [g for g in range(model.ngeom) if model.geom_contype[g] or model.geom_conaffinity[g]]
         self.object_geoms = [g for g in geoms if model.geom_bodyid[g] == object_body]
@@ -56,7 +57,7 @@ class GraspCost:
 
     def __call__(self, robot_qpos: np.ndarray) -> tuple[float, dict]:
         self.data.qpos[:] = self.qpos
-        self.data.qpos[:HAND_DOF] = robot_qpos
+        self.data.qpos[:self.dofs] = robot_qpos
         mujoco.mj_kinematics(self.model, self.data)
         nearest = {k: self._nearest(g) for k, g in self.digit_geoms.items()}
         fingers = sorted((nearest[k][0], k) for k in DIGITS[1:])[:2]
@@ -71,7 +72,7 @@ class GraspCost:
                 cost += (1.0 + opposition[-1]) / 2
         penetration = sum(max(-self._distance(g, o) - SQUEEZE, 0.0) for g in self.hand_geoms for o in self.object_geoms)
         penetration += sum(max(-self._distance(g, o), 0.0) for g in self.hand_geoms for o in self.table_geoms)
-        cost += (penetration / 0.001) ** 2 + POSTURE_WEIGHT * float(np.sum((robot_qpos - self.qpos[:HAND_DOF]) ** 2))
+        cost += (penetration / 0.001) ** 2 + POSTURE_WEIGHT * float(np.sum((robot_qpos - self.qpos[:self.dofs]) ** 2))
         return cost, {"thumb_mm": 1000 * nearest["thumb"][0], "fingers_mm": {k: 1000 * d for d, k in fingers},
                       "thumb_finger_cosine": opposition, "penetration_mm": 1000 * penetration}
 
@@ -85,27 +86,30 @@ def _below(model: mujoco.MjModel, body: int, ancestor: int) -> bool:
 
 
 @functools.cache
-def synthesised_grasp(task_name: str, physics, pregrasp: str, seed: int = 0) -> tuple[np.ndarray, dict]:
+def synthesised_grasp(task_name: str, physics, pregrasp: str, robot: str = "myohand", seed: int = 0) -> tuple[np.ndarray, dict]:
     """(nq,) posture with the object at rest, and its ``GraspCost`` parts: CEM over the arm's root and the
     hand joints (inside their ranges) from the demonstrated grasp of the last resting frame, out of the
-    object. Deterministic for a seed; about 10 s per task on one core."""
+    object (MyoHand), or from the pre-grasp (a robot without demonstrated joints). Deterministic for a
+    seed; about 10 s per task on one core."""
     from myodex import physics as scene
-    from myodex.env.muscle_hold import grasp_starts
+    from myodex.env.muscle_hold import grasp_starts, robot_start
     from myodex.robots import get_robot
     from myodex.tasks import get_task
 
-    task = get_task(task_name)
-    model = scene.load_model(task.object, physics)
-    start = grasp_starts(task_name, physics, pregrasp)[-1]
-    cost = GraspCost(model, start, model.body(task.object).id, get_robot("myohand"))
-    low, high = model.jnt_range[:HAND_DOF].T
-    std = np.full(HAND_DOF, SEARCH["hand_std"])
+    task, hand = get_task(task_name), get_robot(robot)
+    model = scene.load_model(task.object, physics, robot)
+    start = (grasp_starts(task_name, physics, pregrasp)[-1] if hand.muscles
+             else robot_start(task_name, physics, pregrasp, robot))
+    cost = GraspCost(model, start, model.body(task.object).id, hand)
+    dofs = hand.robot_dofs
+    low, high = model.jnt_range[:dofs].T
+    std = np.full(dofs, SEARCH["hand_std"])
     std[:3], std[3:NUM_ARM] = SEARCH["translation_std"], SEARCH["rotation_std"]
-    mean, rng = start[:HAND_DOF].copy(), np.random.default_rng(seed)
+    mean, rng = start[:dofs].copy(), np.random.default_rng(seed)
     population = SEARCH["population"]
     best_cost, best, parts = np.inf, mean, {}
     for _ in range(SEARCH["iterations"]):
-        samples = np.clip(mean + std * rng.standard_normal((population, HAND_DOF)), low, high)
+        samples = np.clip(mean + std * rng.standard_normal((population, dofs)), low, high)
         samples[0] = mean
         scored = [cost(q) for q in samples]
         order = np.argsort([c for c, _ in scored])
@@ -114,5 +118,5 @@ def synthesised_grasp(task_name: str, physics, pregrasp: str, seed: int = 0) -> 
         elites = samples[order[: population // 8]]
         mean, std = elites.mean(axis=0), np.maximum(elites.std(axis=0), 0.005)
     qpos = start.copy()
-    qpos[:HAND_DOF] = best
+    qpos[:dofs] = best
     return qpos, {"cost": float(best_cost), **parts}

@@ -118,34 +118,45 @@ def last_resting_frame(task) -> int:
     return max(int(np.argmax(moved)), 1) if moved.any() else task.horizon
 
 
+def robot_start(task_name: str, physics, pregrasp: str, robot: str = "myohand") -> np.ndarray:
+    """The task's start qpos on ``robot`` (its ``Robot.pregrasp`` under these settings)."""
+    from myodex.env.config import EnvConfig
+    from myodex.robots import get_robot
+
+    return get_robot(robot).pregrasp(task_name, EnvConfig(robot=robot, physics=physics, pregrasp=pregrasp))
+
+
 @functools.cache
-def grasp_starts(task_name: str, physics, pregrasp: str, target: str = "demonstrated") -> np.ndarray:
+def grasp_starts(task_name: str, physics, pregrasp: str, target: str = "demonstrated",
+                 robot: str = "myohand") -> np.ndarray:
     """(levels, nq) start postures between the task's pre-grasp and a grasp, one per
     ``GRASP_START_LEVELS``: arm and hand moved that fraction of the way to the grasp, then out of the
-    object (``repair_posture``; the object stays at rest). ``target="demonstrated"``: the demonstrated
-    posture (clipped into the ranges) of the last reference frame on which the object still rests;
-    there the fingers sit 7-26 mm inside the object (a kinematic squeeze), repaired they touch it, or
-    not (stamp-stamp1). ``"synthesised"``: ``grasp_synthesis.synthesised_grasp``, searched from it."""
+    object (``repair_posture``; the object stays at rest). ``target="demonstrated"`` (MyoHand): the
+    demonstrated posture (clipped into the ranges) of the last reference frame on which the object still
+    rests; there the fingers sit 7-26 mm inside the object (a kinematic squeeze), repaired they touch it,
+    or not (stamp-stamp1). ``"synthesised"`` (any robot): ``grasp_synthesis.synthesised_grasp``."""
     from myodex import physics as scene
+    from myodex.robots import get_robot
     from myodex.tasks import CONTROL_DT, get_task
 
     task = get_task(task_name)
-    model = scene.load_model(task.object, physics)
-    start = start_pregrasp(task_name, physics, pregrasp)
-    robot = slice(0, HAND_DOF)
+    model = scene.load_model(task.object, physics, robot)
+    start = robot_start(task_name, physics, pregrasp, robot)
+    dofs = slice(0, get_robot(robot).robot_dofs)
     if target == "synthesised":
         from myodex.env.grasp_synthesis import synthesised_grasp
 
-        grasp = synthesised_grasp(task_name, physics, pregrasp)[0][robot]
+        grasp = synthesised_grasp(task_name, physics, pregrasp, robot)[0][dofs]
     elif target == "demonstrated":
-        grasp = np.clip(task.reference.hand_qpos_at(last_resting_frame(task) * CONTROL_DT), *model.jnt_range[robot].T)
+        get_robot(robot).require_myohand("starts toward the demonstrated grasp (grasp_target='demonstrated')")
+        grasp = np.clip(task.reference.hand_qpos_at(last_resting_frame(task) * CONTROL_DT), *model.jnt_range[dofs].T)
     else:
         raise ValueError(f"grasp target must be 'demonstrated' or 'synthesised', got {target!r}")
     postures = []
     for level in GRASP_START_LEVELS:
         qpos = start.copy()
-        qpos[robot] = start[robot] + level * (grasp - start[robot])
-        postures.append(repair_posture(model, qpos, robot, model.body(task.object).id, object_only=True))
+        qpos[dofs] = start[dofs] + level * (grasp - start[dofs])
+        postures.append(repair_posture(model, qpos, dofs, model.body(task.object).id, object_only=True))
     return np.array(postures)
 
 
