@@ -1,12 +1,13 @@
-"""Grasp synthesis: a MyoHand posture that holds the task's object between the thumb and two fingers.
+"""Grasp synthesis: a hand posture that holds the task's object between the thumb and two fingers.
 
 The demonstrated grasps cannot serve as targets on every task: clipped into the MyoHand's joint ranges
 (10 of 23 hand joints of the stamp-stamp1 and cup-drink1 grasps sit at a limit) and moved out of the
-object, stamp-stamp1's touches nothing, and from it a search over muscle commands only tips the stamp
-(``benchmarks/grasp_feasibility.py``). This search starts there and moves arm and hand (kinematics only,
-inside the joint ranges) to the lowest ``GraspCost``: the thumb and the two nearest fingers touching the
-object (MuJoCo geom distances), thumb and fingers on opposite sides of the piece the thumb touches, no
-hand geom deeper than ``SQUEEZE`` in the object or inside the table, and near the demonstrated posture.
+object, stamp-stamp1's holds the thumb 24 mm off the stamp, and from it a search over muscle commands
+only tips the stamp (``benchmarks/grasp_feasibility.py``). This search starts there (on the Adroit, which
+has no demonstrated joints: at its pre-grasp) and moves arm and hand (kinematics only, inside the joint
+ranges) to the lowest ``GraspCost``: the thumb and the two nearest fingers touching the object (MuJoCo
+geom distances), thumb and fingers on opposite sides of the piece the thumb touches, no hand geom deeper
+than ``SQUEEZE`` in the object or inside the table, and near the start posture.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ DIGITS = ("thumb", "index", "middle", "ring", "little")  # the order of Robot.gr
 REACH = 0.05  # m: geom distances are computed up to this far
 TOUCH = 0.002  # m: a digit this close to the object touches it
 SQUEEZE = 0.003  # m of hand-object penetration allowed (what the contact solver squeezes)
-POSTURE_WEIGHT = 0.01  # per rad^2 from the demonstrated posture: among equal grasps, the nearest
+POSTURE_WEIGHT = 0.01  # per rad^2 from the start posture: among equal grasps, the nearest
 SEARCH = {"population": 96, "iterations": 30, "hand_std": 0.3, "translation_std": 0.02, "rotation_std": 0.1}
 
 
@@ -38,8 +39,8 @@ class GraspCost:
         self.table_geoms = [g for g in geoms if model.geom_bodyid[g] == table_body]
         self.hand_geoms = [g for g in geoms if model.geom_bodyid[g] not in (object_body, table_body, 0)]
         # each digit: its grip sensor's body and every body below it (as the grip term counts contacts)
-        self.digit_geoms = {name: [g for g in self.hand_geoms if _below(model, model.geom_bodyid[g], model.body(digit).id)]
-                            for name, digit in zip(DIGITS, robot.grip_digits)}
+        self.digit_geoms = {name: [g for g in self.hand_geoms if _below(model, model.geom_bodyid[g], model.body(body).id)]
+                            for name, body in zip(DIGITS, robot.grip_digits)}
         self._fromto = np.zeros(6)
 
     def _distance(self, geom: int, other: int) -> float:
@@ -61,13 +62,13 @@ class GraspCost:
         mujoco.mj_kinematics(self.model, self.data)
         nearest = {k: self._nearest(g) for k, g in self.digit_geoms.items()}
         fingers = sorted((nearest[k][0], k) for k in DIGITS[1:])[:2]
-        gap_cm = lambda d: max(d - TOUCH, 0.0) / 0.01
-        cost = gap_cm(nearest["thumb"][0]) ** 2 + sum(gap_cm(d) ** 2 for d, _ in fingers)
+        cost = _gap_cm(nearest["thumb"][0]) ** 2 + sum(_gap_cm(d) ** 2 for d, _ in fingers)
         thumb_point, thumb_piece = nearest["thumb"][1], nearest["thumb"][2]
         opposition = []
         for _, finger in fingers:  # cosine of thumb and finger contact directions from the piece's centre
             if thumb_piece >= 0 and nearest[finger][2] >= 0:
-                u, v = thumb_point - self.data.geom_xpos[thumb_piece], nearest[finger][1] - self.data.geom_xpos[thumb_piece]
+                centre = self.data.geom_xpos[thumb_piece]
+                u, v = thumb_point - centre, nearest[finger][1] - centre
                 opposition.append(float(u @ v / (np.linalg.norm(u) * np.linalg.norm(v) + 1e-9)))
                 cost += (1.0 + opposition[-1]) / 2
         penetration = sum(max(-self._distance(g, o) - SQUEEZE, 0.0) for g in self.hand_geoms for o in self.object_geoms)
@@ -77,7 +78,13 @@ class GraspCost:
                       "thumb_finger_cosine": opposition, "penetration_mm": 1000 * penetration}
 
 
+def _gap_cm(distance: float) -> float:
+    """How far (cm) a digit is from touching the object."""
+    return max(distance - TOUCH, 0.0) / 0.01
+
+
 def _below(model: mujoco.MjModel, body: int, ancestor: int) -> bool:
+    """``body`` is ``ancestor`` or in its subtree."""
     while body > 0:
         if body == ancestor:
             return True
@@ -86,7 +93,8 @@ def _below(model: mujoco.MjModel, body: int, ancestor: int) -> bool:
 
 
 @functools.cache
-def synthesised_grasp(task_name: str, physics, pregrasp: str, robot: str = "myohand", seed: int = 0) -> tuple[np.ndarray, dict]:
+def synthesised_grasp(task_name: str, physics, pregrasp: str, robot: str = "myohand",
+                      seed: int = 0) -> tuple[np.ndarray, dict]:
     """(nq,) posture with the object at rest, and its ``GraspCost`` parts: CEM over the arm's root and the
     hand joints (inside their ranges) from the demonstrated grasp of the last resting frame, out of the
     object (MyoHand), or from the pre-grasp (a robot without demonstrated joints). Deterministic for a

@@ -114,8 +114,9 @@ _HELD = _REACH + ("held_init=0.25",)
 # synthesised grasp it lifts it off the table; benchmarks/grasp_feasibility.py), the grip term (its policy
 # never touched the stamp with the thumb), the lift bonus only off the table (it was paid for tipping the
 # stamp onto its edge), restarts where the policy held the object off the table (to practise the carry),
-# long training episodes (the cup's reference leaves at step ~22). Reference-state init drops to a quarter (those states drop the object in 5-10
-# steps), so a quarter of the resets stay at the pre-grasp the evaluation starts from.
+# long training episodes (the cup's reference leaves at step ~22). Reference-state init drops to a quarter
+# (those states drop the object in 5-10 steps), so a quarter of the resets stay at the pre-grasp the
+# evaluation starts from.
 _GRASP_ALL = _REACH + ("reference_init=0.25", "grasp_init=0.25", "grasp_target=synthesised", "held_init=0.25",
                        "grip_scale=1.0", "lift_off_table=true", "training_fail_distance=2.0")
 
