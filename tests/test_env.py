@@ -332,8 +332,13 @@ def test_grasp_init_starts_at_t0_part_of_the_way_to_the_demonstrated_grasp():
     at_zero = mixed.step_count == 0
     near = np.array([np.linalg.norm(starts - q, axis=1).min() < 1e-9 for q in mixed.backend.qpos])
     assert 0.3 < 1 - at_zero.mean() < 0.7 and 0.1 < near.mean() < 0.4 and not (near & ~at_zero).any()
-    kinds = np.array([mixed.episode_metrics(i)["start"] for i in range(64)])  # what the training monitor splits by
-    assert (kinds == np.where(near, "grasp", np.where(at_zero, "pregrasp", "reference"))).all()
+    kinds = [mixed.episode_metrics(i)["start"] for i in range(64)]  # what the training monitor splits by
+    expected = np.where(near, "grasp", np.where(at_zero, "pregrasp", "reference"))
+    assert [kind.split("-")[0] for kind in kinds] == expected.tolist()
+    for kind, qpos in zip(kinds, mixed.backend.qpos):  # a grasp start names its level
+        if kind.startswith("grasp-"):
+            level = GRASP_START_LEVELS.index(float(kind.split("-")[1]))
+            assert np.linalg.norm(starts[level] - qpos) < 1e-9
     assert EnvConfig(reference_init=0.5, grasp_init=0.25).for_evaluation().grasp_init == 0.0
     with pytest.raises(ValueError, match="grasp_init"):
         EnvConfig(reference_init=0.8, grasp_init=0.3)

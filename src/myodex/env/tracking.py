@@ -33,8 +33,9 @@ OFF_TABLE_HEIGHT = 0.01  # m above its start height from which the object counts
 HELD_STATES_PER_TASK = 256  # held_init draws from the last states of this many, per task (random replacement)
 GRIP_FINGERS = 2  # fingers opposing the thumb for a full grip (``TrackingBatch.grip``)
 # Where a training episode starts (``reset``; in its episode metrics): the pre-grasp at t = 0 (evaluation's
-# only start), a reference state (reference_init), near a grasp (grasp_init), a held state (held_init)
-START_KINDS = ("pregrasp", "reference", "grasp", "held")
+# only start), a reference state (reference_init), a level of the way to a grasp (grasp_init), a held state
+# (held_init)
+START_KINDS = ("pregrasp", "reference", *(f"grasp-{level:.2f}" for level in GRASP_START_LEVELS), "held")
 EXPECTATION_NODES = 16  # Gauss-Hermite nodes per action dimension for expected_controls
 
 
@@ -225,19 +226,21 @@ class TrackingBatch:
             qpos[chosen, self._object_qpos] = np.concatenate(
                 [self._target_pos[tasks, steps], rotations.to_intrinsic_xyz(self._target_quat[tasks, steps])], axis=1)
         near_grasp = np.zeros(len(env_ids), dtype=bool)
+        grasp_level = np.zeros(len(env_ids), dtype=int)  # index into GRASP_START_LEVELS where near_grasp
         if self.config.grasp_init > 0:  # drawn among the resets RSI left at t = 0, so the overall fraction holds
             given_pregrasp = self.config.grasp_init / (1.0 - self.config.reference_init)
             for k, i in enumerate(env_ids):
                 if start[k] == 0 and self._rngs[i].random() < given_pregrasp:
                     near_grasp[k] = True
-                    qpos[k] = self._grasp_starts[self.task_index[i], self._rngs[i].integers(len(GRASP_START_LEVELS))]
+                    grasp_level[k] = self._rngs[i].integers(len(GRASP_START_LEVELS))
+                    qpos[k] = self._grasp_starts[self.task_index[i], grasp_level[k]]
         held = np.zeros(len(env_ids), dtype=bool)
         if self.config.held_init > 0:  # drawn among the resets left at the pre-grasp, as grasp_init is
             given_pregrasp = self.config.held_init / (1.0 - self.config.reference_init - self.config.grasp_init)
             for k, i in enumerate(env_ids):
                 if start[k] == 0 and not near_grasp[k] and self._rngs[i].random() < given_pregrasp:
                     held[k] = self._held.count(self.task_index[i]) > 0
-        kind = np.where(held, START_KINDS.index("held"), np.where(near_grasp, START_KINDS.index("grasp"),
+        kind = np.where(held, START_KINDS.index("held"), np.where(near_grasp, 2 + grasp_level,
                                                                   np.where(start > 0, START_KINDS.index("reference"), 0)))
         self._start_kind[env_ids] = kind
         if self.config.init_qpos_noise > 0:
