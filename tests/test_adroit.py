@@ -184,13 +184,13 @@ def test_bad_inputs_raise_clear_errors():
 
 def test_starts_near_a_synthesised_grasp_work_on_the_adroit():
     from myodex.env.grasp_synthesis import GraspCost
-    from myodex.env.muscle_hold import GRASP_START_LEVELS, grasp_starts, robot_start
+    from myodex.env.muscle_hold import grasp_start_levels, grasp_starts, robot_start
 
     task, config = get_task("stamp-stamp1"), EnvConfig(robot="adroit", grasp_init=1.0, grasp_target="synthesised")
     model = physics.load_model(task.object, config.physics, "adroit")
     pregrasp = robot_start(task.name, config.physics, config.pregrasp, "adroit")
     levels = grasp_starts(task.name, config.physics, config.pregrasp, "synthesised", "adroit")
-    assert levels.shape == (len(GRASP_START_LEVELS), model.nq)
+    assert levels.shape == (len(grasp_start_levels(4)), model.nq)
     cost = GraspCost(model, pregrasp, model.body(task.object).id, ROBOTS["adroit"])
     _, at_pregrasp = cost(pregrasp[:30])
     _, grasp = cost(levels[-1][:30])

@@ -315,12 +315,12 @@ def test_grip_term_counts_thumb_finger_opposition_from_contact_sensors(robot):
 
 
 def test_grasp_init_starts_at_t0_part_of_the_way_to_the_demonstrated_grasp():
-    from myodex.env.muscle_hold import GRASP_START_LEVELS, grasp_starts
+    from myodex.env.muscle_hold import grasp_start_levels, grasp_starts
 
     task = get_task("stamp-stamp1")
     starts = grasp_starts(task.name, EnvConfig().physics, "repaired")
     pregrasp = TrackingBatch([task], EnvConfig())._init_qpos[0]
-    assert starts.shape == (len(GRASP_START_LEVELS), pregrasp.size)
+    assert starts.shape == (len(grasp_start_levels(4)), pregrasp.size)
     to_grasp = [np.linalg.norm((posture - starts[-1])[:29]) for posture in (pregrasp, *starts)]
     assert all(a > b for a, b in zip(to_grasp, to_grasp[1:])) and to_grasp[0] > 1.0  # each level nearer the grasp
     np.testing.assert_allclose(starts[:, 29:], np.broadcast_to(pregrasp[29:], starts[:, 29:].shape))  # object at rest
@@ -337,9 +337,14 @@ def test_grasp_init_starts_at_t0_part_of_the_way_to_the_demonstrated_grasp():
     assert [kind.split("-")[0] for kind in kinds] == expected.tolist()
     for kind, qpos in zip(kinds, mixed.backend.qpos):  # a grasp start names its level
         if kind.startswith("grasp-"):
-            level = GRASP_START_LEVELS.index(float(kind.split("-")[1]))
+            level = grasp_start_levels(4).index(float(kind.split("-")[1]))
             assert np.linalg.norm(starts[level] - qpos) < 1e-9
     assert EnvConfig(reference_init=0.5, grasp_init=0.25).for_evaluation().grasp_init == 0.0
+    halves = grasp_starts(task.name, EnvConfig().physics, "repaired", levels=2)  # --env grasp_levels=2
+    np.testing.assert_allclose(halves, starts[[1, 3]])  # 1/2 and all of the way: the same postures as with 4
+    assert TrackingBatch([task], EnvConfig(grasp_init=1.0, grasp_levels=2)).start_kinds[2:4] == ("grasp-0.50", "grasp-1.00")
+    with pytest.raises(ValueError, match="grasp_levels"):
+        EnvConfig(grasp_levels=0)
     with pytest.raises(ValueError, match="grasp_init"):
         EnvConfig(reference_init=0.8, grasp_init=0.3)
 

@@ -93,6 +93,7 @@ class EnvConfig:
     # The grasp those starts lead to: "demonstrated" (clipped and repaired; on stamp-stamp1 it touches nothing)
     # or "synthesised" (env/grasp_synthesis: thumb and two fingers on the object, opposite, inside the ranges)
     grasp_target: Literal["demonstrated", "synthesised"] = "demonstrated"
+    grasp_levels: int = 4  # grasp_init starts 1/n, 2/n, ..., all of the way to the grasp (drawn uniformly)
     # Fraction of resets (training only) at a state this batch's own episodes reached with the object held
     # up along a lifted reference (object and target at least lift_height above the start, the object off
     # the table: a tipped one is not held), drawn per task
@@ -138,6 +139,8 @@ class EnvConfig:
             raise ValueError("target_lookahead must be a non-empty tuple of non-negative step offsets")
         if not 0.0 <= self.reference_init <= 1.0:
             raise ValueError("reference_init is a fraction of resets and must be in [0, 1]")
+        if self.grasp_levels < 1:
+            raise ValueError(f"grasp_levels is the number of start levels toward the grasp (>= 1), got {self.grasp_levels}")
         if self.grasp_target not in ("demonstrated", "synthesised"):
             raise ValueError(f"grasp_target must be 'demonstrated' or 'synthesised', got {self.grasp_target!r}")
         if self.grasp_init < 0 or self.held_init < 0 or self.reference_init + self.grasp_init + self.held_init > 1:

@@ -102,7 +102,11 @@ def repaired_pregrasp(task_name: str, physics, mode: str = "repaired") -> np.nda
                           model.body(task.object).id, object_only=hand_only)
 
 
-GRASP_START_LEVELS = (0.25, 0.5, 0.75, 1.0)  # fractions of the way from the pre-grasp to the demonstrated grasp
+def grasp_start_levels(levels: int) -> tuple[float, ...]:
+    """The fractions of the way from the pre-grasp to the grasp that ``grasp_init`` starts at: 1/n, ..., 1."""
+    return tuple((i + 1) / levels for i in range(levels))
+
+
 RESTING_TOLERANCE = 0.005  # m: the reference object still rests while it is this close to its start
 
 
@@ -128,9 +132,9 @@ def robot_start(task_name: str, physics, pregrasp: str, robot: str = "myohand") 
 
 @functools.cache
 def grasp_starts(task_name: str, physics, pregrasp: str, target: str = "demonstrated",
-                 robot: str = "myohand") -> np.ndarray:
+                 robot: str = "myohand", levels: int = 4) -> np.ndarray:
     """(levels, nq) start postures between the task's pre-grasp and a grasp, one per
-    ``GRASP_START_LEVELS``: arm and hand moved that fraction of the way to the grasp, then out of the
+    ``grasp_start_levels(levels)``: arm and hand moved that fraction of the way to the grasp, then out of the
     object (``repair_posture``; the object stays at rest). ``target="demonstrated"`` (MyoHand): the
     demonstrated posture (clipped into the ranges) of the last reference frame on which the object still
     rests; there the fingers sit 7-26 mm inside the object (a kinematic squeeze), repaired they touch it,
@@ -153,7 +157,7 @@ def grasp_starts(task_name: str, physics, pregrasp: str, target: str = "demonstr
     else:
         raise ValueError(f"grasp target must be 'demonstrated' or 'synthesised', got {target!r}")
     postures = []
-    for level in GRASP_START_LEVELS:
+    for level in grasp_start_levels(levels):
         qpos = start.copy()
         qpos[dofs] = start[dofs] + level * (grasp - start[dofs])
         postures.append(repair_posture(model, qpos, dofs, model.body(task.object).id, object_only=True))

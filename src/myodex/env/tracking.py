@@ -20,7 +20,7 @@ from myodex import physics, rotations
 from myodex.env.backend import RolloutBackend
 from myodex.env.config import EnvConfig
 from myodex.env.kinematics import BodyKinematics, object_following_arm
-from myodex.env.muscle_hold import GRASP_START_LEVELS, grasp_starts, task_hold_activations
+from myodex.env.muscle_hold import grasp_start_levels, grasp_starts, task_hold_activations
 from myodex.env.observation import NUM_ARM, ObservationLayout, build_observation
 from myodex.env.reward import reward_terms
 from myodex.robots import ARM_ROOT_JOINT, ROBOTS, get_robot
@@ -32,10 +32,6 @@ WRIST_BODY = ROBOTS["myohand"].wrist_body  # myosuite's wrist reference for the 
 OFF_TABLE_HEIGHT = 0.01  # m above its start height from which the object counts as off the table
 HELD_STATES_PER_TASK = 256  # held_init draws from the last states of this many, per task (random replacement)
 GRIP_FINGERS = 2  # fingers opposing the thumb for a full grip (``TrackingBatch.grip``)
-# Where a training episode starts (``reset``; in its episode metrics): the pre-grasp at t = 0 (evaluation's
-# only start), a reference state (reference_init), a level of the way to a grasp (grasp_init), a held state
-# (held_init)
-START_KINDS = ("pregrasp", "reference", *(f"grasp-{level:.2f}" for level in GRASP_START_LEVELS), "held")
 EXPECTATION_NODES = 16  # Gauss-Hermite nodes per action dimension for expected_controls
 
 
@@ -122,7 +118,12 @@ class TrackingBatch:
             "max_lift", "off_table_steps", "lifted_success_steps")}
         self._term_sums: dict[str, np.ndarray] = {}
         self._held = HeldStates(len(self.unique_tasks), self.backend.state.shape[1], seed)
-        self._start_kind = np.zeros(self.num_envs, dtype=int)  # index into START_KINDS, per env
+        # Where each env's episode started (``reset``; ``start`` in its episode metrics): the pre-grasp at t = 0
+        # (evaluation's only start), a reference state (reference_init), a level of the way to a grasp
+        # (grasp_init), a held state (held_init)
+        self.start_kinds = ("pregrasp", "reference", *(f"grasp-{level:.2f}" for level in grasp_start_levels(
+            self.config.grasp_levels)), "held")
+        self._start_kind = np.zeros(self.num_envs, dtype=int)  # index into start_kinds, per env
         self.reset(np.arange(self.num_envs))
         self.observe()
 
@@ -195,7 +196,8 @@ class TrackingBatch:
         self._lookahead = np.array(self.config.target_lookahead)
         if self.config.grasp_init > 0:  # (tasks, levels, nq)
             self._grasp_starts = np.array([
-                grasp_starts(t.name, self.config.physics, self.config.pregrasp, self.config.grasp_target, self.robot.name)
+                grasp_starts(t.name, self.config.physics, self.config.pregrasp, self.config.grasp_target, self.robot.name,
+                             self.config.grasp_levels)
                 for t in self.unique_tasks])
         if self.config.arm_action == "object":  # (tasks, steps, 6) shoulder targets at action 0
             model = self.backend.models[0]
@@ -226,13 +228,13 @@ class TrackingBatch:
             qpos[chosen, self._object_qpos] = np.concatenate(
                 [self._target_pos[tasks, steps], rotations.to_intrinsic_xyz(self._target_quat[tasks, steps])], axis=1)
         near_grasp = np.zeros(len(env_ids), dtype=bool)
-        grasp_level = np.zeros(len(env_ids), dtype=int)  # index into GRASP_START_LEVELS where near_grasp
+        grasp_level = np.zeros(len(env_ids), dtype=int)  # index into grasp_start_levels where near_grasp
         if self.config.grasp_init > 0:  # drawn among the resets RSI left at t = 0, so the overall fraction holds
             given_pregrasp = self.config.grasp_init / (1.0 - self.config.reference_init)
             for k, i in enumerate(env_ids):
                 if start[k] == 0 and self._rngs[i].random() < given_pregrasp:
                     near_grasp[k] = True
-                    grasp_level[k] = self._rngs[i].integers(len(GRASP_START_LEVELS))
+                    grasp_level[k] = self._rngs[i].integers(self.config.grasp_levels)
                     qpos[k] = self._grasp_starts[self.task_index[i], grasp_level[k]]
         held = np.zeros(len(env_ids), dtype=bool)
         if self.config.held_init > 0:  # drawn among the resets left at the pre-grasp, as grasp_init is
@@ -240,8 +242,7 @@ class TrackingBatch:
             for k, i in enumerate(env_ids):
                 if start[k] == 0 and not near_grasp[k] and self._rngs[i].random() < given_pregrasp:
                     held[k] = self._held.count(self.task_index[i]) > 0
-        kind = np.where(held, START_KINDS.index("held"), np.where(near_grasp, 2 + grasp_level,
-                                                                  np.where(start > 0, START_KINDS.index("reference"), 0)))
+        kind = np.where(held, len(self.start_kinds) - 1, np.where(near_grasp, 2 + grasp_level, np.where(start > 0, 1, 0)))
         self._start_kind[env_ids] = kind
         if self.config.init_qpos_noise > 0:
             dofs = self.robot.robot_dofs
@@ -516,7 +517,7 @@ class TrackingBatch:
         Lift metrics tell manipulating from sliding: ``max_lift`` (m above the start height),
         ``steps_off_table`` (steps at least ``OFF_TABLE_HEIGHT`` up and not touching the table: an object
         tipped onto its edge rises too, but stays on the table) and ``lifted_success`` (S over the reference frames at
-        least ``lift_height`` up; NaN when the reference never lifts). ``start``: which ``START_KINDS`` the
+        least ``lift_height`` up; NaN when the reference never lifts). ``start``: which of ``start_kinds`` the
         episode began at (training mixes them; evaluation is always the pre-grasp).
         """
         stats = self._stats
@@ -534,7 +535,7 @@ class TrackingBatch:
             if self._lifted_frames[env_id] else float("nan"),
             "return": float(stats["return"][env_id]),
             "episode_length": int(self.step_count[env_id]),
-            "start": START_KINDS[self._start_kind[env_id]],
+            "start": self.start_kinds[self._start_kind[env_id]],
         }
         for name, values in self._term_sums.items():
             metrics[f"reward/{name}"] = float(values[env_id])
