@@ -32,10 +32,9 @@ import numpy as np
 from myodex.bench import write_record
 from myodex.env import TrackingBatch
 from myodex.env.grasp_synthesis import synthesised_grasp
-from myodex.env.muscle_hold import closing_actuators, grasp_starts, last_resting_frame
+from myodex.env.muscle_hold import demonstrated_grasp, grasp_starts, last_resting_frame
 from myodex.env.rollout import rollout
-from myodex.env.tracking import ACTION_SIZE, NUM_ARM
-from myodex.rl.planning import PlanConfig, _expand, demonstrated_shoulder, score_sequences
+from myodex.rl.planning import PlanConfig, cem_search, demonstrated_shoulder
 from myodex.rl.recipes import get_recipe
 from myodex.tasks import resolve_tasks
 
@@ -82,7 +81,7 @@ def search(task, start: str, config: PlanConfig, log) -> dict:
     if start in ("grasp", "synthesised"):
         step = last_resting_frame(task)
         if start == "grasp":
-            qpos = grasp_starts(task.name, env.physics, env.pregrasp)[-1]
+            qpos = demonstrated_grasp(task.name, env.physics, env.pregrasp)
         else:
             qpos = grasp_starts(task.name, env.physics, env.pregrasp, "synthesised")[-1]
             synthesis = synthesised_grasp(task.name, env.physics, env.pregrasp)[1]
@@ -90,36 +89,16 @@ def search(task, start: str, config: PlanConfig, log) -> dict:
     else:
         step = 0
         batch = TrackingBatch([task] * config.population, env, seed=config.seed)
-    horizon = task.horizon - step
-    shoulder_steps = demonstrated_shoulder(batch, task)[step:]
-    rng = np.random.default_rng(config.seed)
-    knot_at = np.round(np.linspace(0, horizon - 1, config.knots)).astype(int)
-    mean = np.zeros((config.knots, ACTION_SIZE))
-    mean[:, :NUM_ARM] = shoulder_steps[knot_at]
-    mean[:, closing_actuators(batch.backend.models[0])] = config.closure
-    std = np.full_like(mean, config.muscle_std)
-    std[:, :NUM_ARM] = config.shoulder_std
-    best = (-np.inf, None, None)
     began = time.perf_counter()
-    for iteration in range(config.iterations):
-        knots = np.clip(mean + std * rng.standard_normal((config.population,) + mean.shape), -1.0, 1.0)
-        knots[0] = mean
-        actions = _expand(knots, horizon)
-        score, metrics = score_sequences(batch, actions, config)
-        order = np.argsort(score)[::-1]
-        if score[order[0]] > best[0]:
-            best = (float(score[order[0]]), actions[order[0]], metrics[order[0]])
-        elites = knots[order[:config.elites]]
-        mean, std = elites.mean(axis=0), np.maximum(elites.std(axis=0), config.min_std)
-        log(f"  {task.name} from {start}: iteration {iteration + 1}/{config.iterations} best S "
-            f"{best[2]['success']:.3f}, lift {best[2]['max_lift'] * 100:.1f} cm, off table {best[2]['steps_off_table']}")
-    score, actions, metrics = best
+    score, actions, metrics = cem_search(batch, demonstrated_shoulder(batch, task)[step:], config, log,
+                                         f"  {task.name} from {start}:")
+    horizon = len(actions)
     grip = grip_of(batch, actions)
     # the episode's S is over the task's whole horizon; here over the steps searched (from ``step``)
     return {"task": task.name, "start": start, "start_step": step, "searched_steps": horizon,
             "success": metrics["success"] * task.horizon / horizon, "lifted_success": metrics["lifted_success"],
             "max_lift_cm": 100 * metrics["max_lift"], "steps_off_table": metrics["steps_off_table"],
-            "episode_length": metrics.get("episode_length"), **grip, "score": score,
+            "episode_length": metrics["episode_length"], **grip, "score": score,
             "seconds": time.perf_counter() - began, "rollouts": config.iterations * config.population,
             "synthesis": synthesis}
 
@@ -139,7 +118,7 @@ def main() -> None:
     if unknown:
         parser.error(f"--starts: unknown start(s) {sorted(unknown)}; use grasp, synthesised and/or pregrasp")
     config = PlanConfig(iterations=args.iterations, population=args.population, seed=args.seed)
-    log = (lambda _: None) if args.quiet else (lambda line: print(line, flush=True))
+    log = None if args.quiet else (lambda line: print(line, flush=True))
     rows = []
     header = (f"{'task':14s} {'start':8s} {'from step':>9s} {'S':>6s} {'lifted S':>8s} {'max lift':>9s} "
               f"{'off table':>9s} {'grip':>5s} {'thumb':>5s} {'on table':>8s} {'min':>5s}")

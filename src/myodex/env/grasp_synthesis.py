@@ -98,16 +98,15 @@ def synthesised_grasp(task_name: str, physics, pregrasp: str, robot: str = "myoh
     """(nq,) posture with the object at rest, and its ``GraspCost`` parts: CEM over the arm's root and the
     hand joints (inside their ranges) from the demonstrated grasp of the last resting frame, out of the
     object (MyoHand), or from the pre-grasp (a robot without demonstrated joints). Deterministic for a
-    seed; about 10 s per task on one core."""
+    seed; 3-7 s per task on one idle core (stamp-stamp1 3.3, mug-drink3 7.3)."""
     from myodex import physics as scene
-    from myodex.env.muscle_hold import grasp_starts, robot_start
+    from myodex.env.muscle_hold import demonstrated_grasp, robot_start
     from myodex.robots import get_robot
     from myodex.tasks import get_task
 
     task, hand = get_task(task_name), get_robot(robot)
     model = scene.load_model(task.object, physics, robot)
-    start = (grasp_starts(task_name, physics, pregrasp)[-1] if hand.muscles
-             else robot_start(task_name, physics, pregrasp, robot))
+    start = demonstrated_grasp(task_name, physics, pregrasp) if hand.muscles else robot_start(task_name, physics, pregrasp, robot)
     cost = GraspCost(model, start, model.body(task.object).id, hand)
     dofs = hand.robot_dofs
     low, high = model.jnt_range[:dofs].T

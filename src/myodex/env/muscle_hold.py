@@ -141,7 +141,7 @@ def grasp_starts(task_name: str, physics, pregrasp: str, target: str = "demonstr
     or not (stamp-stamp1). ``"synthesised"`` (any robot): ``grasp_synthesis.synthesised_grasp``."""
     from myodex import physics as scene
     from myodex.robots import get_robot
-    from myodex.tasks import CONTROL_DT, get_task
+    from myodex.tasks import get_task
 
     task = get_task(task_name)
     model = scene.load_model(task.object, physics, robot)
@@ -153,7 +153,7 @@ def grasp_starts(task_name: str, physics, pregrasp: str, target: str = "demonstr
         grasp = synthesised_grasp(task_name, physics, pregrasp, robot)[0][dofs]
     elif target == "demonstrated":
         get_robot(robot).require_myohand("starts toward the demonstrated grasp (grasp_target='demonstrated')")
-        grasp = np.clip(task.reference.hand_qpos_at(last_resting_frame(task) * CONTROL_DT), *model.jnt_range[dofs].T)
+        grasp = _demonstrated_posture(task, model)
     else:
         raise ValueError(f"grasp target must be 'demonstrated' or 'synthesised', got {target!r}")
     postures = []
@@ -162,6 +162,27 @@ def grasp_starts(task_name: str, physics, pregrasp: str, target: str = "demonstr
         qpos[dofs] = start[dofs] + level * (grasp - start[dofs])
         postures.append(repair_posture(model, qpos, dofs, model.body(task.object).id, object_only=True))
     return np.array(postures)
+
+
+def _demonstrated_posture(task, model: mujoco.MjModel) -> np.ndarray:
+    """(29,) the MyoHand's arm and hand joints at the last resting reference frame, clipped into their ranges."""
+    from myodex.tasks import CONTROL_DT
+
+    return np.clip(task.reference.hand_qpos_at(last_resting_frame(task) * CONTROL_DT), *model.jnt_range[:HAND_DOF].T)
+
+
+@functools.cache
+def demonstrated_grasp(task_name: str, physics, pregrasp: str) -> np.ndarray:
+    """(nq,) the MyoHand start with arm and hand at the demonstrated grasp (``_demonstrated_posture``), out of
+    the object, the object at rest: the last level of ``grasp_starts`` toward the demonstrated grasp."""
+    from myodex import physics as scene
+    from myodex.tasks import get_task
+
+    task = get_task(task_name)
+    model = scene.load_model(task.object, physics)
+    qpos = start_pregrasp(task_name, physics, pregrasp).copy()
+    qpos[:HAND_DOF] = _demonstrated_posture(task, model)
+    return repair_posture(model, qpos, slice(0, HAND_DOF), model.body(task.object).id, object_only=True)
 
 
 PENETRATION_TOLERANCE = 0.001  # m of hand-object penetration a repaired pre-grasp may keep

@@ -242,7 +242,9 @@ class TrackingBatch:
             for k, i in enumerate(env_ids):
                 if start[k] == 0 and not near_grasp[k] and self._rngs[i].random() < given_pregrasp:
                     held[k] = self._held.count(self.task_index[i]) > 0
-        kind = np.where(held, len(self.start_kinds) - 1, np.where(near_grasp, 2 + grasp_level, np.where(start > 0, 1, 0)))
+        kind = np.where(start > 0, self.start_kinds.index("reference"), self.start_kinds.index("pregrasp"))
+        kind[near_grasp] = self.start_kinds.index("reference") + 1 + grasp_level[near_grasp]  # the grasp levels follow
+        kind[held] = self.start_kinds.index("held")
         self._start_kind[env_ids] = kind
         if self.config.init_qpos_noise > 0:
             dofs = self.robot.robot_dofs

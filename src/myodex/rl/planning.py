@@ -22,7 +22,7 @@ import numpy as np
 from myodex.env.config import EnvConfig
 from myodex.env.muscle_hold import closing_actuators
 from myodex.env.rollout import rollout
-from myodex.env.tracking import ACTION_SIZE, NUM_ARM, TrackingBatch
+from myodex.env.tracking import NUM_ARM, TrackingBatch
 from myodex.robots import get_robot
 from myodex.tasks import CONTROL_DT, Task
 
@@ -115,22 +115,21 @@ def score_sequences(batch: TrackingBatch, actions: np.ndarray, config: PlanConfi
     return score, metrics
 
 
-def plan_task(task: Task, env: EnvConfig | None = None, config: PlanConfig = PlanConfig(),
-              log=None) -> Plan:
-    """Open-loop CEM from the pre-grasp; returns the best sequence found and its metrics."""
-    env = dataclasses.replace(env or EnvConfig(), reference_init=0.0, init_qpos_noise=0.0, object_position_noise=0.0)
-    get_robot(env.robot).require_myohand("the CEM planner (muscle closure, demonstrated shoulder)")
-    batch = TrackingBatch([task] * config.population, env, seed=config.seed)
+def cem_search(batch: TrackingBatch, shoulder_guess: np.ndarray, config: PlanConfig, log=None,
+               label: str = "") -> tuple[float, np.ndarray, dict]:
+    """Open-loop CEM: each env of ``batch`` plays its own knot sequence from its reset for
+    ``len(shoulder_guess)`` steps; the knots start at ``shoulder_guess`` ((steps, 6) shoulder actions) and
+    ``config.closure`` on the hand-closing muscles. Returns the best score, its (steps, actions)
+    sequence and its episode metrics."""
     rng = np.random.default_rng(config.seed)
-    horizon = task.horizon
+    horizon = len(shoulder_guess)
     knot_at = np.round(np.linspace(0, horizon - 1, config.knots)).astype(int)
-    mean = np.zeros((config.knots, ACTION_SIZE))
-    mean[:, :NUM_ARM] = demonstrated_shoulder(batch, task)[knot_at]
+    mean = np.zeros((config.knots, batch.action_size))
+    mean[:, :NUM_ARM] = shoulder_guess[knot_at]
     mean[:, closing_actuators(batch.backend.models[0])] = config.closure
-    std = np.full((config.knots, ACTION_SIZE), config.muscle_std)
+    std = np.full_like(mean, config.muscle_std)
     std[:, :NUM_ARM] = config.shoulder_std
     best_score, best_actions, best_metrics = -np.inf, None, None
-    start = time.perf_counter()
     for iteration in range(config.iterations):
         knots = np.clip(mean + std * rng.standard_normal((config.population,) + mean.shape), -1.0, 1.0)
         knots[0] = mean  # the current mean is always evaluated
@@ -142,9 +141,20 @@ def plan_task(task: Task, env: EnvConfig | None = None, config: PlanConfig = Pla
         elites = knots[order[:config.elites]]
         mean, std = elites.mean(axis=0), np.maximum(elites.std(axis=0), config.min_std)
         if log:
-            log(f"{task.name} iteration {iteration + 1}/{config.iterations}: best S {best_metrics['success']:.3f} "
+            log(f"{label} iteration {iteration + 1}/{config.iterations}: best S {best_metrics['success']:.3f} "
                 f"max lift {best_metrics['max_lift'] * 100:.1f} cm, elite mean score {score[order[:config.elites]].mean():.1f}")
-    return Plan(task=task.name, actions=best_actions.astype(np.float32), success=best_metrics["success"],
-                max_lift=best_metrics["max_lift"], lifted_success=best_metrics["lifted_success"], score=best_score,
+    return best_score, best_actions, best_metrics
+
+
+def plan_task(task: Task, env: EnvConfig | None = None, config: PlanConfig = PlanConfig(),
+              log=None) -> Plan:
+    """Open-loop CEM from the pre-grasp; returns the best sequence found and its metrics."""
+    env = dataclasses.replace(env or EnvConfig(), reference_init=0.0, init_qpos_noise=0.0, object_position_noise=0.0)
+    get_robot(env.robot).require_myohand("the CEM planner (muscle closure, demonstrated shoulder)")
+    batch = TrackingBatch([task] * config.population, env, seed=config.seed)
+    start = time.perf_counter()
+    score, actions, metrics = cem_search(batch, demonstrated_shoulder(batch, task), config, log, task.name)
+    return Plan(task=task.name, actions=actions.astype(np.float32), success=metrics["success"],
+                max_lift=metrics["max_lift"], lifted_success=metrics["lifted_success"], score=score,
                 rollouts=config.iterations * config.population, seconds=time.perf_counter() - start,
                 env=dataclasses.asdict(env))
