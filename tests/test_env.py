@@ -374,6 +374,61 @@ def test_synthesised_grasp_holds_the_stamp_where_the_demonstrated_one_touches_no
         EnvConfig(grasp_target="planned")
 
 
+def test_normal_opposition_grasps_the_cup_from_opposite_sides():
+    from myodex import physics
+    from myodex.env.grasp_synthesis import GraspCost, synthesised_grasp
+    from myodex.robots import get_robot
+
+    task, config = get_task("cup-drink1"), EnvConfig()
+    model = physics.load_model(task.object, config.physics)
+    posture, parts = synthesised_grasp(task.name, config.physics, config.pregrasp, opposition="normals")
+    assert parts["thumb_mm"] < 2.0 and max(parts["fingers_mm"].values()) < 2.5 and parts["penetration_mm"] == 0
+    assert max(parts["thumb_finger_cosine"]) < -0.5  # squeezed between surfaces that face away from each other
+    centre = GraspCost(model, posture, model.body(task.object).id, get_robot("myohand"), "centre")
+    assert centre(posture[:29])[1]["thumb_finger_cosine"] != parts["thumb_finger_cosine"]  # a different measure
+    with pytest.raises(ValueError, match="grasp_opposition"):
+        EnvConfig(grasp_opposition="centroid")
+    assert EnvConfig().grasp_opposition == "centre"  # runs from before the option resume with their starts
+
+
+def test_frontier_curriculum_moves_the_grasp_starts_toward_the_pregrasp_as_levels_are_mastered():
+    from myodex.env.tracking import CURRICULUM_RATE, CURRICULUM_SPREAD, GraspCurriculum
+
+    curriculum = GraspCurriculum(num_tasks=1, levels=10)
+    rng = np.random.default_rng(0)
+    assert curriculum.frontier(0) == 9  # nothing mastered: the full grasp
+    draws = np.array([curriculum.draw(0, rng) for _ in range(2000)])
+    assert 0.75 < np.mean(draws >= 7) < 0.9  # the window below the frontier, plus the uniform spread
+    for _ in range(20):
+        curriculum.record(0, 5, 1.0)  # lifts from half of the way
+        curriculum.record(0, 3, 0.1)
+    assert curriculum.frontier(0) == 5
+    draws = np.array([curriculum.draw(0, rng) for _ in range(2000)])
+    assert np.mean((draws >= 3) & (draws <= 5)) > 1 - CURRICULUM_SPREAD
+    curriculum.record(0, 2, 1.0)
+    assert curriculum.competence[0, 2] == pytest.approx(CURRICULUM_RATE) and curriculum.frontier(0) == 5
+
+    # In the batch: finished episodes from a grasp level add to that level (kinematic playback carries the
+    # object along its reference, off the table on every lifted frame: competence 1)
+    task = get_task("stamp-stamp1")
+    config = EnvConfig(grasp_init=1.0, grasp_target="synthesised", grasp_levels=10, grasp_schedule="frontier")
+    batch = TrackingBatch([task] * 8, config, seed=0)
+    first = np.array([batch.start_kinds.index(batch.episode_metrics(i)["start"]) - 2 for i in range(8)])
+    assert np.mean(first >= 7) >= 0.5
+    for _ in range(task.horizon):
+        result = batch.step_kinematic()
+    assert result.truncated.all()
+    counts = np.bincount(first, minlength=10)
+    np.testing.assert_allclose(batch.curriculum.competence[0], 1 - (1 - CURRICULUM_RATE) ** counts)
+    assert batch.grasp_frontier() == {task.name: 1.0}  # one episode per level masters none yet
+    uniform = TrackingBatch([task] * 8, EnvConfig(grasp_init=1.0, grasp_target="synthesised", grasp_levels=10), seed=0)
+    for _ in range(task.horizon):
+        uniform.step_kinematic()
+    assert not uniform.curriculum.competence.any()  # only the frontier schedule keeps score
+    with pytest.raises(ValueError, match="grasp_schedule"):
+        EnvConfig(grasp_schedule="adaptive")
+
+
 def test_held_init_restarts_from_states_where_an_episode_held_the_object_up():
     from myodex.env.tracking import HELD_STATES_PER_TASK
 

@@ -93,7 +93,16 @@ class EnvConfig:
     # The grasp those starts lead to: "demonstrated" (clipped and repaired; on stamp-stamp1 it touches nothing)
     # or "synthesised" (env/grasp_synthesis: thumb and two fingers on the object, opposite, inside the ranges)
     grasp_target: Literal["demonstrated", "synthesised"] = "demonstrated"
-    grasp_levels: int = 4  # grasp_init starts 1/n, 2/n, ..., all of the way to the grasp (drawn uniformly)
+    # How the synthesised grasp's thumb-finger opposition is measured (grasp_synthesis.OPPOSITIONS): "centre" (the
+    # default, so that runs from before the option resume with the same starts) or "normals" (surface normals:
+    # on cup-drink1 the centre measure passes a thumb and finger at right angles)
+    grasp_opposition: Literal["centre", "normals"] = "centre"
+    grasp_levels: int = 4  # grasp_init starts 1/n, 2/n, ..., all of the way to the grasp
+    # How grasp_init picks a level: "uniform"; or "frontier", a reverse curriculum (Florensa et al. 2017):
+    # most of those starts at the levels just below the lowest one the policy already lifts from, so the
+    # starts walk back toward the pre-grasp as it learns (``tracking.GraspCurriculum``). Uniformly over 10
+    # levels the stamp policy carried from 0.5 of the way on and never from 0.4 (docs/learning.md).
+    grasp_schedule: Literal["uniform", "frontier"] = "uniform"
     # Fraction of resets (training only) at a state this batch's own episodes reached with the object held
     # up along a lifted reference (object and target at least lift_height above the start, the object off
     # the table: a tipped one is not held), drawn per task
@@ -141,6 +150,10 @@ class EnvConfig:
             raise ValueError("reference_init is a fraction of resets and must be in [0, 1]")
         if self.grasp_levels < 1:
             raise ValueError(f"grasp_levels is the number of start levels toward the grasp (>= 1), got {self.grasp_levels}")
+        if self.grasp_opposition not in ("centre", "normals"):
+            raise ValueError(f"grasp_opposition must be 'centre' or 'normals', got {self.grasp_opposition!r}")
+        if self.grasp_schedule not in ("uniform", "frontier"):
+            raise ValueError(f"grasp_schedule must be 'uniform' or 'frontier', got {self.grasp_schedule!r}")
         if self.grasp_target not in ("demonstrated", "synthesised"):
             raise ValueError(f"grasp_target must be 'demonstrated' or 'synthesised', got {self.grasp_target!r}")
         if self.grasp_init < 0 or self.held_init < 0 or self.reference_init + self.grasp_init + self.held_init > 1:

@@ -24,14 +24,22 @@ REACH = 0.05  # m: geom distances are computed up to this far
 TOUCH = 0.002  # m: a digit this close to the object touches it
 SQUEEZE = 0.003  # m of hand-object penetration allowed (what the contact solver squeezes)
 POSTURE_WEIGHT = 0.01  # per rad^2 from the start posture: among equal grasps, the nearest
+# How thumb-finger opposition is measured (EnvConfig.grasp_opposition): "normals", the cosine of the object's outward surface normals at the
+# thumb's and the finger's nearest points (-1: squeezing from opposite sides); "centre", the cosine of their
+# directions from the centre of the mesh piece the thumb touches (the ninth session's measure, kept so its runs
+# resume with the same starts: on a cylinder it passes a thumb and finger at right angles, cup-drink1 -0.49 / 0.02,
+# where the normals give -0.29 / -0.08 for that posture and the search with them finds -0.96 / -0.83).
+OPPOSITIONS = ("centre", "normals")
 SEARCH = {"population": 96, "iterations": 30, "hand_std": 0.3, "translation_std": 0.02, "rotation_std": 0.1}
 
 
 class GraspCost:
     """Cost of a robot posture (arm + hand joints) as a grasp of the object at rest, and its parts."""
 
-    def __init__(self, model: mujoco.MjModel, qpos: np.ndarray, object_body: int, robot):
-        self.model, self.data, self.qpos = model, mujoco.MjData(model), qpos.copy()
+    def __init__(self, model: mujoco.MjModel, qpos: np.ndarray, object_body: int, robot, opposition: str = "centre"):
+        if opposition not in OPPOSITIONS:
+            raise ValueError(f"grasp opposition must be one of {OPPOSITIONS}, got {opposition!r}")
+        self.model, self.data, self.qpos, self.opposition = model, mujoco.MjData(model), qpos.copy(), opposition
         self.dofs = robot.robot_dofs
         table_body = model.body(robot.table_body).id
         geoms = [g for g in range(model.ngeom) if model.geom_contype[g] or model.geom_conaffinity[g]]
@@ -46,14 +54,17 @@ class GraspCost:
     def _distance(self, geom: int, other: int) -> float:
         return mujoco.mj_geomDistance(self.model, self.data, geom, other, REACH, self._fromto)
 
-    def _nearest(self, geoms: list[int]) -> tuple[float, np.ndarray, int]:
-        """Distance from the nearest of ``geoms`` to the object, the point on the object, the object geom."""
-        best = (REACH, np.zeros(3), -1)
+    def _nearest(self, geoms: list[int]) -> tuple[float, np.ndarray, int, np.ndarray]:
+        """Distance from the nearest of ``geoms`` to the object, the point on the object, the object geom, and
+        the object's outward surface normal there (zero when the distance is too small to give one)."""
+        best = (REACH, np.zeros(3), -1, np.zeros(3))
         for g in geoms:
             for o in self.object_geoms:
                 distance = self._distance(g, o)
                 if distance < best[0]:
-                    best = (distance, self._fromto[3:].copy(), o)
+                    # hand point minus object point, over the signed distance: outward whether apart or inside
+                    normal = (self._fromto[:3] - self._fromto[3:]) / distance if abs(distance) > 1e-5 else np.zeros(3)
+                    best = (distance, self._fromto[3:].copy(), o, normal)
         return best
 
     def __call__(self, robot_qpos: np.ndarray) -> tuple[float, dict]:
@@ -65,10 +76,13 @@ class GraspCost:
         cost = _gap_cm(nearest["thumb"][0]) ** 2 + sum(_gap_cm(d) ** 2 for d, _ in fingers)
         thumb_point, thumb_piece = nearest["thumb"][1], nearest["thumb"][2]
         opposition = []
-        for _, finger in fingers:  # cosine of thumb and finger contact directions from the piece's centre
+        for _, finger in fingers:  # cosine of the object's surface normals under the thumb and the finger
             if thumb_piece >= 0 and nearest[finger][2] >= 0:
-                centre = self.data.geom_xpos[thumb_piece]
-                u, v = thumb_point - centre, nearest[finger][1] - centre
+                if self.opposition == "normals":
+                    u, v = nearest["thumb"][3], nearest[finger][3]
+                else:
+                    centre = self.data.geom_xpos[thumb_piece]
+                    u, v = thumb_point - centre, nearest[finger][1] - centre
                 opposition.append(float(u @ v / (np.linalg.norm(u) * np.linalg.norm(v) + 1e-9)))
                 cost += (1.0 + opposition[-1]) / 2
         penetration = sum(max(-self._distance(g, o) - SQUEEZE, 0.0) for g in self.hand_geoms for o in self.object_geoms)
@@ -94,7 +108,7 @@ def _below(model: mujoco.MjModel, body: int, ancestor: int) -> bool:
 
 @functools.cache
 def synthesised_grasp(task_name: str, physics, pregrasp: str, robot: str = "myohand",
-                      seed: int = 0) -> tuple[np.ndarray, dict]:
+                      seed: int = 0, opposition: str = "centre") -> tuple[np.ndarray, dict]:
     """(nq,) posture with the object at rest, and its ``GraspCost`` parts: CEM over the arm's root and the
     hand joints (inside their ranges) from the demonstrated grasp of the last resting frame, out of the
     object (MyoHand), or from the pre-grasp (a robot without demonstrated joints). Deterministic for a
@@ -107,7 +121,7 @@ def synthesised_grasp(task_name: str, physics, pregrasp: str, robot: str = "myoh
     task, hand = get_task(task_name), get_robot(robot)
     model = scene.load_model(task.object, physics, robot)
     start = demonstrated_grasp(task_name, physics, pregrasp) if hand.muscles else robot_start(task_name, physics, pregrasp, robot)
-    cost = GraspCost(model, start, model.body(task.object).id, hand)
+    cost = GraspCost(model, start, model.body(task.object).id, hand, opposition)
     dofs = hand.robot_dofs
     low, high = model.jnt_range[:dofs].T
     std = np.full(dofs, SEARCH["hand_std"])

@@ -33,6 +33,11 @@ OFF_TABLE_HEIGHT = 0.01  # m above its start height from which the object counts
 HELD_STATES_PER_TASK = 256  # held_init draws from the last states of this many, per task (random replacement)
 GRIP_FINGERS = 2  # fingers opposing the thumb for a full grip (``TrackingBatch.grip``)
 EXPECTATION_NODES = 16  # Gauss-Hermite nodes per action dimension for expected_controls
+# The reverse curriculum over grasp start levels (grasp_schedule="frontier", ``GraspCurriculum``)
+CURRICULUM_RATE = 0.1  # weight of each finished episode in its level's running competence
+CURRICULUM_MASTERED = 0.5  # competence from which a level counts as mastered
+CURRICULUM_WINDOW = 3  # levels drawn at the frontier: the lowest mastered one and the two below it
+CURRICULUM_SPREAD = 0.2  # fraction of the draws made uniformly over every level, so each estimate stays fresh
 
 
 class Geometry(NamedTuple):
@@ -80,6 +85,32 @@ class HeldStates:
         return self._states[tasks, slots], self._steps[tasks, slots]
 
 
+class GraspCurriculum:
+    """A reverse curriculum over the ``grasp_init`` start levels (Florensa et al. 2017, on a fixed ladder of
+    starts): per task and level, the running competence of the episodes that started there (the fraction of
+    the reference's lifted frames the object spent off the table; S over the solved threshold where the
+    reference never lifts). The frontier is the lowest mastered level (none yet: the full grasp); most
+    draws fall on it and the ``CURRICULUM_WINDOW`` - 1 levels below it, so the starts move toward the
+    pre-grasp as the policy learns to lift from farther away. Not checkpointed: a resumed run starts its
+    frontier at the full grasp again and walks it back down as the levels prove mastered."""
+
+    def __init__(self, num_tasks: int, levels: int):
+        self.competence = np.zeros((num_tasks, levels))
+
+    def frontier(self, task: int) -> int:
+        mastered = np.flatnonzero(self.competence[task] >= CURRICULUM_MASTERED)
+        return int(mastered[0]) if mastered.size else self.competence.shape[1] - 1
+
+    def record(self, task: int, level: int, competence: float) -> None:
+        self.competence[task, level] += CURRICULUM_RATE * (competence - self.competence[task, level])
+
+    def draw(self, task: int, rng: np.random.Generator) -> int:
+        if rng.random() < CURRICULUM_SPREAD:
+            return int(rng.integers(self.competence.shape[1]))
+        frontier = self.frontier(task)
+        return int(rng.integers(max(frontier - CURRICULUM_WINDOW + 1, 0), frontier + 1))
+
+
 class TrackingBatch:
     def __init__(self, env_tasks: Sequence[Task], config: EnvConfig | None = None, seed: int | None = None):
         self.config = config or EnvConfig()
@@ -124,6 +155,7 @@ class TrackingBatch:
         self.start_kinds = ("pregrasp", "reference", *(f"grasp-{level:.2f}" for level in grasp_start_levels(
             self.config.grasp_levels)), "held")
         self._start_kind = np.zeros(self.num_envs, dtype=int)  # index into start_kinds, per env
+        self.curriculum = GraspCurriculum(len(self.unique_tasks), self.config.grasp_levels)
         self.reset(np.arange(self.num_envs))
         self.observe()
 
@@ -197,7 +229,7 @@ class TrackingBatch:
         if self.config.grasp_init > 0:  # (tasks, levels, nq)
             self._grasp_starts = np.array([
                 grasp_starts(t.name, self.config.physics, self.config.pregrasp, self.config.grasp_target, self.robot.name,
-                             self.config.grasp_levels)
+                             self.config.grasp_levels, self.config.grasp_opposition)
                 for t in self.unique_tasks])
         if self.config.arm_action == "object":  # (tasks, steps, 6) shoulder targets at action 0
             model = self.backend.models[0]
@@ -234,7 +266,9 @@ class TrackingBatch:
             for k, i in enumerate(env_ids):
                 if start[k] == 0 and self._rngs[i].random() < given_pregrasp:
                     near_grasp[k] = True
-                    grasp_level[k] = self._rngs[i].integers(self.config.grasp_levels)
+                    grasp_level[k] = (self.curriculum.draw(self.task_index[i], self._rngs[i])
+                                      if self.config.grasp_schedule == "frontier"
+                                      else self._rngs[i].integers(self.config.grasp_levels))
                     qpos[k] = self._grasp_starts[self.task_index[i], grasp_level[k]]
         held = np.zeros(len(env_ids), dtype=bool)
         if self.config.held_init > 0:  # drawn among the resets left at the pre-grasp, as grasp_init is
@@ -504,12 +538,31 @@ class TrackingBatch:
         for name, value in terms.items():
             self._term_sums.setdefault(name, np.zeros(self.num_envs))
             self._term_sums[name] += value
+        if self.config.grasp_schedule == "frontier":
+            self._record_curriculum(np.flatnonzero(terminated | truncated))
 
         observation = self._observation(geometry, np.arange(self.num_envs))
         # A failed simulation's state is garbage: its episode ends on the last finite observation.
         observation[failed] = self._last_observation[failed]
         self._last_observation = observation
         return StepResult(observation, reward, terminated, truncated, failed, terms)
+
+    def _record_curriculum(self, ended: np.ndarray) -> None:
+        """Each ended episode that started at a grasp level adds its competence (``GraspCurriculum``)."""
+        first_level = self.start_kinds.index("reference") + 1
+        for i in ended:
+            level = self._start_kind[i] - first_level
+            if 0 <= level < self.config.grasp_levels:
+                if self._lifted_frames[i]:
+                    competence = self._stats["off_table_steps"][i] / self._lifted_frames[i]
+                else:
+                    competence = self._stats["success_steps"][i] / self.horizon[i] / self.config.solved_success
+                self.curriculum.record(self.task_index[i], level, min(float(competence), 1.0))
+
+    def grasp_frontier(self) -> dict[str, float]:
+        """Per task, the fraction of the way to the grasp of the curriculum's frontier level."""
+        levels = grasp_start_levels(self.config.grasp_levels)
+        return {t.name: levels[self.curriculum.frontier(k)] for k, t in enumerate(self.unique_tasks)}
 
     def episode_metrics(self, env_id: int) -> dict[str, float | bool | str | int]:
         """The paper's metrics for the episode environment ``env_id`` just finished.

@@ -119,6 +119,10 @@ _HELD = _REACH + ("held_init=0.25",)
 # evaluation starts from.
 _GRASP_ALL = _REACH + ("reference_init=0.25", "grasp_init=0.25", "grasp_target=synthesised", "held_init=0.25",
                        "grip_scale=1.0", "lift_off_table=true", "training_fail_distance=2.0")
+# A reverse curriculum on those starts: uniformly over 10 levels the stamp policy lifts from half of the way to
+# the grasp and never from 0.4 (a fortieth of the resets each); here most of the near-grasp starts sit at the
+# lowest level it already lifts from and the two below it, so the starts walk back toward the pre-grasp.
+_GRASP_FRONTIER = _GRASP_ALL + ("grasp_levels=10", "grasp_schedule=frontier")
 
 # The Adroit (position servos, no muscles, no demonstrated Adroit joints): the levers that need neither, on
 # shaped-harder's PPO updates: lifted-phase and broad tracking, no effort term, the lift curriculum, the grip
@@ -181,6 +185,10 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
                                "term; the lift bonus only off the table; training episodes that go on when the "
                                "reference leaves",
            env=_GRASP_ALL, ppo=_REACH_PPO),
+    Recipe("shaped-grasp-frontier", "'shaped-grasp-all' with 10 start levels toward the grasp and a reverse "
+                                    "curriculum over them: most near-grasp starts at the lowest level the policy "
+                                    "already lifts from and the two below it",
+           env=_GRASP_FRONTIER, ppo=_REACH_PPO),
     Recipe("adroit-shaped", "the Adroit with the levers that need no muscles or demonstrated joints: lifted-phase and "
                             "broad tracking, no effort, the lift curriculum, the grip term, restarts where it held "
                             "the object; shaped-harder's PPO updates", env=_ADROIT, ppo=_HARDER_UPDATES),

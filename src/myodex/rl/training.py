@@ -113,6 +113,9 @@ class _TrainingMonitor(BaseCallback):
                     self.logger.record(f"train_start/{task}/{start}/episodes", len(these))
                     for key in ("success", "max_lift", "steps_off_table", "reward/grip", "reward/lift"):
                         self.logger.record(f"train_start/{task}/{start}/{key}", float(np.mean([m[key] for m in these])))
+        if self.config.env.grasp_schedule == "frontier":
+            for task, level in self.training_env.venv.batch.grasp_frontier().items():
+                self.logger.record(f"train_start/{task}/frontier", level)
         if everything:
             self.logger.record("train/success", float(np.mean([m["success"] for m in everything])))
             self.logger.record("train/physics_failure_rate", float(np.mean([m["physics_failure"] for m in everything])))
