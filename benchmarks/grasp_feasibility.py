@@ -17,7 +17,7 @@ the thumb on it, and the fraction with the object on the table (contact sensors)
 on the table is a push or a tip, not a grasp. Prints a table; writes JSON only where ``--out`` says.
 
     python benchmarks/grasp_feasibility.py [--tasks duck-lift,mug-drink3,stamp-stamp1,cup-drink1] \
-        [--starts grasp,synthesised,pregrasp] [--opposition centre|normals] [--iterations 15] [--population 64]
+        [--starts grasp,synthesised,pregrasp] [--synthesis v1|v2] [--iterations 15] [--population 64]
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ import numpy as np
 from myodex.bench import write_record
 from myodex.env import TrackingBatch
 from myodex.env.config import EnvConfig
-from myodex.env.grasp_synthesis import OPPOSITIONS, synthesised_grasp
+from myodex.env.grasp_synthesis import SYNTHESIS_VERSIONS, synthesised_grasp
 from myodex.env.muscle_hold import demonstrated_grasp, grasp_starts, last_resting_frame
 from myodex.env.rollout import rollout
 from myodex.rl.planning import PlanConfig, cem_search, demonstrated_shoulder
@@ -75,7 +75,7 @@ def grip_of(batch: TrackingBatch, actions: np.ndarray) -> dict:
             "lifted_steps_played": len(grip)}
 
 
-def search(task, start: str, config: PlanConfig, log, opposition: str) -> dict:
+def search(task, start: str, config: PlanConfig, log, synthesis: str) -> dict:
     env = get_recipe("shaped-reach").env_config().for_evaluation()
     env = dataclasses.replace(env, num_threads=1)
     synthesis = {}
@@ -84,8 +84,8 @@ def search(task, start: str, config: PlanConfig, log, opposition: str) -> dict:
         if start == "grasp":
             qpos = demonstrated_grasp(task.name, env.physics, env.pregrasp)
         else:
-            qpos = grasp_starts(task.name, env.physics, env.pregrasp, "synthesised", opposition=opposition)[-1]
-            synthesis = synthesised_grasp(task.name, env.physics, env.pregrasp, opposition=opposition)[1]
+            qpos = grasp_starts(task.name, env.physics, env.pregrasp, "synthesised", synthesis=synthesis)[-1]
+            synthesis = synthesised_grasp(task.name, env.physics, env.pregrasp, version=synthesis)[1]
         batch = GraspStartBatch([task] * config.population, env, config.seed, qpos, step)
     else:
         step = 0
@@ -111,8 +111,8 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=PlanConfig.iterations)
     parser.add_argument("--population", type=int, default=PlanConfig.population)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--opposition", default=EnvConfig.grasp_opposition, choices=OPPOSITIONS,
-                        help="how the synthesised grasp measures thumb-finger opposition (EnvConfig.grasp_opposition)")
+    parser.add_argument("--synthesis", default=EnvConfig.grasp_synthesis, choices=SYNTHESIS_VERSIONS,
+                        help="the version of the grasp search (EnvConfig.grasp_synthesis)")
     parser.add_argument("--quiet", action="store_true")
     parser.add_argument("--out", default=None, help="write the JSON record here (default: nowhere)")
     args = parser.parse_args()
@@ -127,13 +127,13 @@ def main() -> None:
               f"{'off table':>9s} {'grip':>5s} {'thumb':>5s} {'on table':>8s} {'min':>5s}")
     for task in resolve_tasks(args.tasks):
         for start in starts:
-            rows.append(search(task, start, config, log, args.opposition))
+            rows.append(search(task, start, config, log, args.synthesis))
     print(header)
     for row in rows:
         print(f"{row['task']:14s} {row['start']:8s} {row['start_step']:9d} {row['success']:6.3f} "
               f"{row['lifted_success']:8.3f} {row['max_lift_cm']:7.1f}cm {row['steps_off_table']:9d} "
               f"{row['mean_grip']:5.2f} {row['thumb_fraction']:5.2f} {row['on_table_fraction']:8.2f} {row['seconds'] / 60:5.1f}")
-    write_record(args.out, {"plan_config": dataclasses.asdict(config), "opposition": args.opposition, "rows": rows})
+    write_record(args.out, {"plan_config": dataclasses.asdict(config), "synthesis": args.synthesis, "rows": rows})
 
 
 if __name__ == "__main__":

@@ -200,6 +200,32 @@ def test_starts_near_a_synthesised_grasp_work_on_the_adroit():
     assert max(np.linalg.norm(levels - q, axis=1).min() for q in batch.backend.qpos) < 1e-9
 
 
+def test_v2_grasp_synthesis_keeps_the_adroit_fingers_apart_and_inside_their_tendon_limits():
+    import mujoco
+
+    from myodex.env.grasp_synthesis import synthesised_grasp
+    from myodex.env.retarget import tendon_violation
+
+    task, config = get_task("duck-lift"), EnvConfig(robot="adroit")
+    model = physics.load_model(task.object, config.physics, "adroit")
+    data = mujoco.MjData(model)
+    hand = {g for g in range(model.ngeom) if model.geom_bodyid[g] not in (0, model.body(task.object).id,
+                                                                         model.body("table").id)}
+
+    def finger_overlap_mm(qpos):
+        data.qpos[:] = qpos
+        mujoco.mj_fwdPosition(model, data)
+        return 1000 * max([-c.dist for c in data.contact[:data.ncon] if c.geom1 in hand and c.geom2 in hand], default=0.0)
+
+    v1 = synthesised_grasp(task.name, config.physics, config.pregrasp, "adroit")[0]
+    v2, parts = synthesised_grasp(task.name, config.physics, config.pregrasp, "adroit", version="v2")
+    assert finger_overlap_mm(v1) > 3 and tendon_violation(model, v1) > 1e-3  # what v2 fixes
+    assert finger_overlap_mm(v2) < 0.5 and tendon_violation(model, v2) < 1e-6
+    assert parts["thumb_mm"] < 2.5 and max(parts["fingers_mm"].values()) < 2.5 and max(parts["thumb_finger_cosine"]) < -0.5
+    with pytest.raises(ValueError, match="grasp_synthesis"):
+        EnvConfig(grasp_synthesis="v3")
+
+
 def test_task_sets_and_gym_ids():
     assert ADROIT14 == MYODEX14 and task_sets()["adroit14"] == MYODEX14
     assert len(TCDM40) == len(set(TCDM40)) == 40 and set(TCDM40) <= set(all_tasks())

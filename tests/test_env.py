@@ -374,21 +374,22 @@ def test_synthesised_grasp_holds_the_stamp_where_the_demonstrated_one_touches_no
         EnvConfig(grasp_target="planned")
 
 
-def test_normal_opposition_grasps_the_cup_from_opposite_sides():
+def test_v2_grasp_synthesis_grasps_the_cup_from_opposite_sides():
     from myodex import physics
     from myodex.env.grasp_synthesis import GraspCost, synthesised_grasp
+    from myodex.env.muscle_hold import robot_start
     from myodex.robots import get_robot
 
     task, config = get_task("cup-drink1"), EnvConfig()
     model = physics.load_model(task.object, config.physics)
-    posture, parts = synthesised_grasp(task.name, config.physics, config.pregrasp, opposition="normals")
+    cost = GraspCost(model, robot_start(task.name, config.physics, config.pregrasp), model.body(task.object).id,
+                     get_robot("myohand"), "v2")
+    v1 = synthesised_grasp(task.name, config.physics, config.pregrasp)[0]
+    assert max(cost(v1[:29])[1]["thumb_finger_cosine"]) > -0.5  # by the surface normals v1's digits barely oppose
+    v2, parts = synthesised_grasp(task.name, config.physics, config.pregrasp, version="v2")
     assert parts["thumb_mm"] < 2.0 and max(parts["fingers_mm"].values()) < 2.5 and parts["penetration_mm"] == 0
     assert max(parts["thumb_finger_cosine"]) < -0.5  # squeezed between surfaces that face away from each other
-    centre = GraspCost(model, posture, model.body(task.object).id, get_robot("myohand"), "centre")
-    assert centre(posture[:29])[1]["thumb_finger_cosine"] != parts["thumb_finger_cosine"]  # a different measure
-    with pytest.raises(ValueError, match="grasp_opposition"):
-        EnvConfig(grasp_opposition="centroid")
-    assert EnvConfig().grasp_opposition == "centre"  # runs from before the option resume with their starts
+    assert EnvConfig().grasp_synthesis == "v1"  # runs from before the option resume with their starts
 
 
 def test_frontier_curriculum_moves_the_grasp_starts_toward_the_pregrasp_as_levels_are_mastered():

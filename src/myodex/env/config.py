@@ -93,10 +93,9 @@ class EnvConfig:
     # The grasp those starts lead to: "demonstrated" (clipped and repaired; on stamp-stamp1 it touches nothing)
     # or "synthesised" (env/grasp_synthesis: thumb and two fingers on the object, opposite, inside the ranges)
     grasp_target: Literal["demonstrated", "synthesised"] = "demonstrated"
-    # How the synthesised grasp's thumb-finger opposition is measured (grasp_synthesis.OPPOSITIONS): "centre" (the
-    # default, so that runs from before the option resume with the same starts) or "normals" (surface normals:
-    # on cup-drink1 the centre measure passes a thumb and finger at right angles)
-    grasp_opposition: Literal["centre", "normals"] = "centre"
+    # The version of the grasp search (grasp_synthesis.SYNTHESIS_VERSIONS): "v1" (the default, so that runs from before
+    # the option resume with the same starts) or "v2" (opposition from surface normals, hand self-contacts, tendon limits)
+    grasp_synthesis: Literal["v1", "v2"] = "v1"
     grasp_levels: int = 4  # grasp_init starts 1/n, 2/n, ..., all of the way to the grasp
     # How grasp_init picks a level: "uniform"; or "frontier", a reverse curriculum (Florensa et al. 2017):
     # most of those starts at the levels just below the lowest one the policy already lifts from, so the
@@ -150,8 +149,8 @@ class EnvConfig:
             raise ValueError("reference_init is a fraction of resets and must be in [0, 1]")
         if self.grasp_levels < 1:
             raise ValueError(f"grasp_levels is the number of start levels toward the grasp (>= 1), got {self.grasp_levels}")
-        if self.grasp_opposition not in ("centre", "normals"):
-            raise ValueError(f"grasp_opposition must be 'centre' or 'normals', got {self.grasp_opposition!r}")
+        if self.grasp_synthesis not in ("v1", "v2"):
+            raise ValueError(f"grasp_synthesis must be 'v1' or 'v2', got {self.grasp_synthesis!r}")
         if self.grasp_schedule not in ("uniform", "frontier"):
             raise ValueError(f"grasp_schedule must be 'uniform' or 'frontier', got {self.grasp_schedule!r}")
         if self.grasp_target not in ("demonstrated", "synthesised"):

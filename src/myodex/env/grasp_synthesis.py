@@ -24,22 +24,24 @@ REACH = 0.05  # m: geom distances are computed up to this far
 TOUCH = 0.002  # m: a digit this close to the object touches it
 SQUEEZE = 0.003  # m of hand-object penetration allowed (what the contact solver squeezes)
 POSTURE_WEIGHT = 0.01  # per rad^2 from the start posture: among equal grasps, the nearest
-# How thumb-finger opposition is measured (EnvConfig.grasp_opposition): "normals", the cosine of the object's outward surface normals at the
-# thumb's and the finger's nearest points (-1: squeezing from opposite sides); "centre", the cosine of their
-# directions from the centre of the mesh piece the thumb touches (the ninth session's measure, kept so its runs
-# resume with the same starts: on a cylinder it passes a thumb and finger at right angles, cup-drink1 -0.49 / 0.02,
-# where the normals give -0.29 / -0.08 for that posture and the search with them finds -0.96 / -0.83).
-OPPOSITIONS = ("centre", "normals")
+# Versions of the search (EnvConfig.grasp_synthesis), each kept so that a run resumes with the starts it began with.
+# "v1" (ninth session): opposition as the cosine of the thumb's and the finger's directions from the centre of the
+# mesh piece the thumb touches; hand self-contacts and tendon limits unchecked. "v2" (tenth): opposition from the
+# object's outward surface normals at the digits' nearest points (on the cup's cylinder v1 passed a thumb and finger
+# nearly at right angles: v1 cosines -0.49 / 0.02, whose normals give -0.29 / -0.08; v2 finds -0.96 / -0.83);
+# contacts between hand geoms count as penetration (the Adroit's v1 duck grasp pressed two fingers 13 mm into each
+# other); samples projected onto the tendon limits (the Adroit's coupled distal finger joints).
+SYNTHESIS_VERSIONS = ("v1", "v2")
 SEARCH = {"population": 96, "iterations": 30, "hand_std": 0.3, "translation_std": 0.02, "rotation_std": 0.1}
 
 
 class GraspCost:
     """Cost of a robot posture (arm + hand joints) as a grasp of the object at rest, and its parts."""
 
-    def __init__(self, model: mujoco.MjModel, qpos: np.ndarray, object_body: int, robot, opposition: str = "centre"):
-        if opposition not in OPPOSITIONS:
-            raise ValueError(f"grasp opposition must be one of {OPPOSITIONS}, got {opposition!r}")
-        self.model, self.data, self.qpos, self.opposition = model, mujoco.MjData(model), qpos.copy(), opposition
+    def __init__(self, model: mujoco.MjModel, qpos: np.ndarray, object_body: int, robot, version: str = "v1"):
+        if version not in SYNTHESIS_VERSIONS:
+            raise ValueError(f"grasp_synthesis must be one of {SYNTHESIS_VERSIONS}, got {version!r}")
+        self.model, self.data, self.qpos, self.version = model, mujoco.MjData(model), qpos.copy(), version
         self.dofs = robot.robot_dofs
         table_body = model.body(robot.table_body).id
         geoms = [g for g in range(model.ngeom) if model.geom_contype[g] or model.geom_conaffinity[g]]
@@ -50,6 +52,7 @@ class GraspCost:
         self.digit_geoms = {name: [g for g in self.hand_geoms if _below(model, model.geom_bodyid[g], model.body(body).id)]
                             for name, body in zip(DIGITS, robot.grip_digits)}
         self._fromto = np.zeros(6)
+        self._hand_set = frozenset(self.hand_geoms)
 
     def _distance(self, geom: int, other: int) -> float:
         return mujoco.mj_geomDistance(self.model, self.data, geom, other, REACH, self._fromto)
@@ -78,7 +81,7 @@ class GraspCost:
         opposition = []
         for _, finger in fingers:  # cosine of the object's surface normals under the thumb and the finger
             if thumb_piece >= 0 and nearest[finger][2] >= 0:
-                if self.opposition == "normals":
+                if self.version == "v2":
                     u, v = nearest["thumb"][3], nearest[finger][3]
                 else:
                     centre = self.data.geom_xpos[thumb_piece]
@@ -87,9 +90,20 @@ class GraspCost:
                 cost += (1.0 + opposition[-1]) / 2
         penetration = sum(max(-self._distance(g, o) - SQUEEZE, 0.0) for g in self.hand_geoms for o in self.object_geoms)
         penetration += sum(max(-self._distance(g, o), 0.0) for g in self.hand_geoms for o in self.table_geoms)
+        if self.version == "v2":
+            penetration += self._self_penetration()
         cost += (penetration / 0.001) ** 2 + POSTURE_WEIGHT * float(np.sum((robot_qpos - self.qpos[:self.dofs]) ** 2))
         return cost, {"thumb_mm": 1000 * nearest["thumb"][0], "fingers_mm": {k: 1000 * d for d, k in fingers},
                       "thumb_finger_cosine": opposition, "penetration_mm": 1000 * penetration}
+
+
+    def _self_penetration(self) -> float:
+        """Summed depth (m) of the contacts between two hand geoms that the model lets collide (the Adroit's
+        fingers do: searched without this, its duck grasp pressed the middle and ring fingers 13 mm into each
+        other; the MyoHand's do not collide)."""
+        mujoco.mj_collision(self.model, self.data)
+        contacts = self.data.contact[:self.data.ncon]
+        return float(sum(-c.dist for c in contacts if c.dist < 0 and c.geom1 in self._hand_set and c.geom2 in self._hand_set))
 
 
 def _gap_cm(distance: float) -> float:
@@ -108,20 +122,22 @@ def _below(model: mujoco.MjModel, body: int, ancestor: int) -> bool:
 
 @functools.cache
 def synthesised_grasp(task_name: str, physics, pregrasp: str, robot: str = "myohand",
-                      seed: int = 0, opposition: str = "centre") -> tuple[np.ndarray, dict]:
+                      seed: int = 0, version: str = "v1") -> tuple[np.ndarray, dict]:
     """(nq,) posture with the object at rest, and its ``GraspCost`` parts: CEM over the arm's root and the
     hand joints (inside their ranges) from the demonstrated grasp of the last resting frame, out of the
-    object (MyoHand), or from the pre-grasp (a robot without demonstrated joints). Deterministic for a
-    seed; 3-7 s per task on one idle core (stamp-stamp1 3.3, mug-drink3 7.3)."""
+    object (MyoHand), or from the pre-grasp (a robot without demonstrated joints); ``version``: one of
+    ``SYNTHESIS_VERSIONS``. Deterministic for a seed and version; v1 3-7 s per task on one idle core
+    (stamp-stamp1 3.3, mug-drink3 7.3), v2 about twice that."""
     from myodex import physics as scene
     from myodex.env.muscle_hold import demonstrated_grasp, robot_start
+    from myodex.env.retarget import project_tendons
     from myodex.robots import get_robot
     from myodex.tasks import get_task
 
     task, hand = get_task(task_name), get_robot(robot)
     model = scene.load_model(task.object, physics, robot)
     start = demonstrated_grasp(task_name, physics, pregrasp) if hand.muscles else robot_start(task_name, physics, pregrasp, robot)
-    cost = GraspCost(model, start, model.body(task.object).id, hand, opposition)
+    cost = GraspCost(model, start, model.body(task.object).id, hand, version)
     dofs = hand.robot_dofs
     low, high = model.jnt_range[:dofs].T
     std = np.full(dofs, SEARCH["hand_std"])
@@ -132,6 +148,8 @@ def synthesised_grasp(task_name: str, physics, pregrasp: str, robot: str = "myoh
     for _ in range(SEARCH["iterations"]):
         samples = np.clip(mean + std * rng.standard_normal((population, dofs)), low, high)
         samples[0] = mean
+        if version == "v2" and model.tendon_limited.any():  # the Adroit's; the MyoHand has none
+            samples = project_tendons(model, np.concatenate([samples, np.repeat(start[None, dofs:], population, 0)], 1), dofs)[:, :dofs]
         scored = [cost(q) for q in samples]
         order = np.argsort([c for c, _ in scored])
         if scored[order[0]][0] < best_cost:

@@ -95,23 +95,28 @@ def object_following_arm(model: mujoco.MjModel, arm_joint: int, arm_qpos: np.nda
     """Arm joint values (T, 6) that carry the hand rigidly with an object moving through world poses
     ``object_pos`` (T, 3) / ``object_quat`` (T, 4), starting from ``arm_qpos`` (6,) at pose 0.
 
-    The arm is a body on the world with 3 slides then 3 hinges (x, y, z, anchored at its origin), so
-    its frame is ``T(p0 + slides) Rx Ry Rz``; the wanted frame is the object's motion since pose 0
-    applied to the start frame, solved for the slides and the intrinsic xyz angles.
+    The arm is a body on the world with 3 slides then 3 hinges (x, y, z of the body frame, anchored at its
+    origin), so its frame is ``T(p0 + R0 slides) R0 Rx Ry Rz`` with the body's mounting pose (p0, R0) (the
+    MyoHand's is unrotated, the Adroit's forearm turned 90 degrees about z); the wanted frame is the
+    object's motion since pose 0 applied to the start frame, solved for the slides and the intrinsic xyz
+    angles.
     """
     body = model.jnt_bodyid[arm_joint]
     joints = range(arm_joint, arm_joint + 6)
     axes = np.eye(3)[[0, 1, 2, 0, 1, 2]]
     slide, hinge = mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_HINGE
-    if (model.body_parentid[body] != 0 or not np.allclose(model.body_quat[body], [1, 0, 0, 0])
-            or [model.jnt_type[j] for j in joints] != [slide] * 3 + [hinge] * 3
+    if (model.body_parentid[body] != 0 or [model.jnt_type[j] for j in joints] != [slide] * 3 + [hinge] * 3
             or not np.allclose(model.jnt_axis[list(joints)], axes) or not np.allclose(model.jnt_pos[list(joints)], 0)
             or any(model.jnt_bodyid[j] != body for j in joints)):
         raise ValueError("the object-following arm needs 3 slides and 3 hinges (x, y, z) at the origin of a "
                          "body on the world")
-    origin = model.body_pos[body]
-    start_pos, start_quat = origin + arm_qpos[:3], rotations.from_intrinsic_xyz(arm_qpos[3:6])
+    origin, mount = model.body_pos[body], model.body_quat[body]
+    to_world = rotations.to_matrix(mount)
+    start_pos = origin + to_world @ arm_qpos[:3]
+    start_quat = rotations.multiply(mount, rotations.from_intrinsic_xyz(arm_qpos[3:6]))
     motion = rotations.multiply(object_quat, rotations.conjugate(object_quat[0])[None])
     pos = object_pos + np.einsum("tij,j->ti", rotations.to_matrix(motion), start_pos - object_pos[0])
     quat = rotations.multiply(motion, np.broadcast_to(start_quat, motion.shape))
-    return np.concatenate([pos - origin, rotations.to_intrinsic_xyz(quat)], axis=1)
+    in_mount = rotations.multiply(np.broadcast_to(rotations.conjugate(mount), quat.shape), quat)
+    return np.concatenate([(pos - origin) @ to_world, rotations.to_intrinsic_xyz(in_mount)], axis=1)
+

@@ -132,14 +132,14 @@ def robot_start(task_name: str, physics, pregrasp: str, robot: str = "myohand") 
 
 @functools.cache
 def grasp_starts(task_name: str, physics, pregrasp: str, target: str = "demonstrated",
-                 robot: str = "myohand", levels: int = 4, opposition: str = "centre") -> np.ndarray:
+                 robot: str = "myohand", levels: int = 4, synthesis: str = "v1") -> np.ndarray:
     """(levels, nq) start postures between the task's pre-grasp and a grasp, one per
     ``grasp_start_levels(levels)``: arm and hand moved that fraction of the way to the grasp, then out of the
     object (``repair_posture``; the object stays at rest). ``target="demonstrated"`` (MyoHand): the
     demonstrated posture (clipped into the ranges) of the last reference frame on which the object still
     rests; there the fingers sit 7-26 mm inside the object (a kinematic squeeze), repaired they touch it,
-    or not (stamp-stamp1). ``"synthesised"`` (any robot): ``grasp_synthesis.synthesised_grasp`` with
-    ``opposition``."""
+    or not (stamp-stamp1). ``"synthesised"`` (any robot): ``grasp_synthesis.synthesised_grasp``, version
+    ``synthesis``."""
     from myodex import physics as scene
     from myodex.robots import get_robot
     from myodex.tasks import get_task
@@ -151,7 +151,7 @@ def grasp_starts(task_name: str, physics, pregrasp: str, target: str = "demonstr
     if target == "synthesised":
         from myodex.env.grasp_synthesis import synthesised_grasp
 
-        grasp = synthesised_grasp(task_name, physics, pregrasp, robot, opposition=opposition)[0][dofs]
+        grasp = synthesised_grasp(task_name, physics, pregrasp, robot, version=synthesis)[0][dofs]
     elif target == "demonstrated":
         get_robot(robot).require_myohand("starts toward the demonstrated grasp (grasp_target='demonstrated')")
         grasp = _demonstrated_posture(task, model)

@@ -83,9 +83,9 @@ def _jacobian(model: mujoco.MjModel, data: mujoco.MjData, dofs: int) -> np.ndarr
 
 
 def project_tendons(model: mujoco.MjModel, q: np.ndarray, dofs: int, sweeps: int = 5) -> np.ndarray:
-    """``q`` with every limited fixed tendon over the first ``dofs`` joints moved into its range
-    (minimum-norm change per tendon), then clipped to the joint ranges; a few sweeps."""
-    q = q.copy()
+    """``q`` (nq,) or a batch (..., nq) with every limited fixed tendon over the first ``dofs`` joints moved
+    into its range (minimum-norm change per tendon), then clipped to the joint ranges; a few sweeps."""
+    q = np.array(q, dtype=float)
     low, high = joint_bounds(model, dofs)
     for _ in range(sweeps):
         for t in np.flatnonzero(model.tendon_limited):
@@ -94,10 +94,10 @@ def project_tendons(model: mujoco.MjModel, q: np.ndarray, dofs: int, sweeps: int
             coef = np.array([model.wrap_prm[w] for w in wraps])
             if joints.max() >= dofs:
                 continue
-            length = coef @ q[joints]
+            length = q[..., joints] @ coef
             target = np.clip(length, *model.tendon_range[t])
-            q[joints] += coef * (target - length) / (coef @ coef)
-        q[:dofs] = np.clip(q[:dofs], low, high)
+            q[..., joints] += ((target - length) / (coef @ coef))[..., None] * coef
+        q[..., :dofs] = np.clip(q[..., :dofs], low, high)
     return q
 
 

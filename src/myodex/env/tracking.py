@@ -229,7 +229,7 @@ class TrackingBatch:
         if self.config.grasp_init > 0:  # (tasks, levels, nq)
             self._grasp_starts = np.array([
                 grasp_starts(t.name, self.config.physics, self.config.pregrasp, self.config.grasp_target, self.robot.name,
-                             self.config.grasp_levels, self.config.grasp_opposition)
+                             self.config.grasp_levels, self.config.grasp_synthesis)
                 for t in self.unique_tasks])
         if self.config.arm_action == "object":  # (tasks, steps, 6) shoulder targets at action 0
             model = self.backend.models[0]
