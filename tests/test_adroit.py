@@ -226,6 +226,37 @@ def test_v2_grasp_synthesis_keeps_the_adroit_fingers_apart_and_inside_their_tend
         EnvConfig(grasp_synthesis="v3")
 
 
+def test_object_following_arm_carries_the_adroit_hand_on_its_rotated_mount():
+    """The Adroit's forearm is mounted turned 90 degrees about z: the arm joints that carry its palm rigidly
+    with the reference object keep the palm fixed in the object's frame (``object_following_arm``)."""
+    import mujoco
+
+    from myodex import rotations
+    from myodex.env.kinematics import object_following_arm
+    from myodex.env.muscle_hold import robot_start
+    from myodex.tasks import CONTROL_DT
+
+    task, config = get_task("mug-drink3"), EnvConfig(robot="adroit")
+    model, data = physics.load_model(task.object, config.physics, "adroit"), None
+    data = mujoco.MjData(model)
+    assert not np.allclose(model.body_quat[model.body("forearm").id], [1, 0, 0, 0])
+    start = robot_start(task.name, config.physics, config.pregrasp, "adroit")
+    pos, quat = task.reference.object_pose_at(np.arange(task.horizon) * CONTROL_DT)
+    rest = model.body_pos[model.body(task.object).id]
+    arm = object_following_arm(model, model.joint("ARTx").id, start[:6], pos + rest, quat)
+
+    def palm_in_object_frame(step):
+        data.qpos[:] = start
+        data.qpos[:6] = arm[step]
+        mujoco.mj_kinematics(model, data)
+        return rotations.to_matrix(quat[step]).T @ (data.xpos[model.body("palm").id] - (pos[step] + rest))
+
+    np.testing.assert_allclose(arm[0], start[:6], atol=1e-9)
+    moved = int(np.argmax(np.linalg.norm(pos - pos[0], axis=1)))
+    assert np.linalg.norm(pos[moved] - pos[0]) > 0.1 and rotations.angle_between(quat[moved], quat[0]) > 0.1
+    np.testing.assert_allclose(palm_in_object_frame(moved), palm_in_object_frame(0), atol=1e-6)
+
+
 def test_task_sets_and_gym_ids():
     assert ADROIT14 == MYODEX14 and task_sets()["adroit14"] == MYODEX14
     assert len(TCDM40) == len(set(TCDM40)) == 40 and set(TCDM40) <= set(all_tasks())
