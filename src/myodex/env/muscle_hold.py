@@ -34,28 +34,40 @@ def closing_actuators(model: mujoco.MjModel) -> np.ndarray:
     return np.array([model.actuator(name).id for name in HAND_CLOSING_MUSCLES])
 
 
-def hold_activations(model: mujoco.MjModel, qpos: np.ndarray, hand_dofs: slice) -> np.ndarray:
-    """(39,) activations in [0, 1] that best balance the hand joints of ``model`` at ``qpos``, at rest."""
+def muscle_gains(model: mujoco.MjModel, qpos: np.ndarray, dofs: slice,
+                 qvel: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The affine map from the muscles' activations to the net generalised force on ``dofs`` at this state,
+    ``f(a) = gain @ a + rest``: actuator plus passive forces minus the bias (gravity, Coriolis), contacts
+    and joint limits left out. Returns (gain (len(dofs), muscles), rest (len(dofs),))."""
     data = mujoco.MjData(model)
     data.qpos[:] = qpos
+    if qvel is not None:
+        data.qvel[:] = qvel
     muscles = np.flatnonzero(model.actuator_dyntype == mujoco.mjtDyn.mjDYN_MUSCLE)
 
     def generalised_force(activation: np.ndarray) -> np.ndarray:
         data.act[:] = 0.0
         data.act[model.actuator_actadr[muscles]] = activation
         mujoco.mj_forward(model, data)
-        return (data.qfrc_actuator + data.qfrc_passive - data.qfrc_bias)[hand_dofs].copy()
+        return (data.qfrc_actuator + data.qfrc_passive - data.qfrc_bias)[dofs].copy()
 
     rest = generalised_force(np.zeros(len(muscles)))
-    columns = []
-    for i in range(len(muscles)):
-        unit = np.zeros(len(muscles))
-        unit[i] = 1.0
-        columns.append(generalised_force(unit) - rest)
-    gain = np.array(columns).T
-    regularised = np.vstack([gain, np.sqrt(HOLD_REGULARISATION) * np.eye(len(muscles))])
-    target = np.concatenate([-rest, np.zeros(len(muscles))])
-    return lsq_linear(regularised, target, bounds=(0.0, 1.0)).x
+    columns = [generalised_force(np.eye(len(muscles))[i]) - rest for i in range(len(muscles))]
+    return np.array(columns).T, rest
+
+
+def activations_for(gain: np.ndarray, rest: np.ndarray, force: np.ndarray) -> np.ndarray:
+    """Activations in [0, 1] whose generalised force (``muscle_gains``) is nearest ``force``, the least
+    effort among equals (``HOLD_REGULARISATION``)."""
+    muscles = gain.shape[1]
+    regularised = np.vstack([gain, np.sqrt(HOLD_REGULARISATION) * np.eye(muscles)])
+    return lsq_linear(regularised, np.concatenate([force - rest, np.zeros(muscles)]), bounds=(0.0, 1.0)).x
+
+
+def hold_activations(model: mujoco.MjModel, qpos: np.ndarray, hand_dofs: slice) -> np.ndarray:
+    """(39,) activations in [0, 1] that best balance the hand joints of ``model`` at ``qpos``, at rest."""
+    gain, rest = muscle_gains(model, qpos, hand_dofs)
+    return activations_for(gain, rest, np.zeros(len(rest)))
 
 
 @functools.cache

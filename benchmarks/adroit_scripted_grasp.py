@@ -1,0 +1,83 @@
+"""Does a scripted grasp-and-carry lift the object on the Adroit? An open-loop baseline for its learners.
+
+Position servos make the obvious script possible: over the frames where the reference object still rests,
+the joint targets move from the retargeted pre-grasp to the synthesised grasp (``env/grasp_synthesis``,
+``--synthesis``; the hand's targets pushed ``--squeeze`` of the pre-grasp-to-grasp difference past it, so
+the fingers press on the object), along a minimum-jerk path; then the hand targets hold and the arm
+targets carry the grasp rigidly along the reference object motion (``kinematics.object_following_arm``).
+Prints per task: the grasp's digit distances, S, highest lift, steps off the table, episode length, and
+while carrying: the largest lag of the arm slides behind their (clipped) targets and how far the wanted
+slide targets went past the servos' range.
+
+    python benchmarks/adroit_scripted_grasp.py [--tasks duck-lift,stamp-stamp1,mug-drink3,cup-drink1] \
+        [--squeeze 0.3] [--synthesis v2] [--out FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from myodex.bench import write_record
+from myodex.env import EnvConfig, TrackingBatch
+from myodex.env.grasp_synthesis import SYNTHESIS_VERSIONS, synthesised_grasp
+from myodex.env.kinematics import object_following_arm
+from myodex.env.muscle_hold import last_resting_frame, robot_start
+from myodex.robots import ARM_ROOT_JOINT, ROBOTS
+from myodex.tasks import CONTROL_DT, resolve_tasks
+
+ARM = 6
+
+
+def scripted(task, squeeze: float, synthesis: str) -> dict:
+    config = EnvConfig(robot="adroit", num_threads=1)
+    batch = TrackingBatch([task], config, seed=0)
+    model, dofs = batch.backend.models[0], ROBOTS["adroit"].robot_dofs
+    pregrasp = robot_start(task.name, config.physics, config.pregrasp, "adroit")[:dofs]
+    grasp, parts = synthesised_grasp(task.name, config.physics, config.pregrasp, "adroit", version=synthesis)
+    target = grasp[:dofs].copy()
+    target[ARM:] += squeeze * (grasp[ARM:dofs] - pregrasp[ARM:])
+    leave = last_resting_frame(task)
+    pos, quat = task.reference.object_pose_at(np.arange(task.horizon + 1) * CONTROL_DT)
+    arm = object_following_arm(model, model.joint(ARM_ROOT_JOINT).id, grasp[:ARM], pos[leave:] + batch._object_rest,
+                               quat[leave:])
+    low, high = batch._ctrl_range.T
+    lag = beyond = 0.0
+    for step in range(task.horizon):
+        phase = min(1.0, (step + 1) / leave)
+        wanted = pregrasp + (10 * phase**3 - 15 * phase**4 + 6 * phase**5) * (target - pregrasp)
+        if step + 1 > leave:
+            wanted[:ARM] = arm[step + 1 - leave]
+        ctrl = np.clip(wanted[batch._actuated_qpos], low, high)
+        result = batch.step_controls(ctrl[None])
+        if step + 1 > leave:  # the slides behind their targets, and the targets past the servos' range
+            lag = max(lag, float(np.abs(batch.backend.qpos[0, :3] - ctrl[:3]).max()))
+            beyond = max(beyond, float(np.abs(wanted[:3] - ctrl[:3]).max()))
+        if result.terminated[0] or result.truncated[0]:
+            break
+    metrics = batch.episode_metrics(0)
+    return {"task": task.name, "thumb_mm": parts["thumb_mm"], "fingers_mm": parts["fingers_mm"],
+            "thumb_finger_cosine": parts["thumb_finger_cosine"], "arm_lag_m": lag, "beyond_range_m": beyond,
+            **{k: metrics[k] for k in ("success", "max_lift", "steps_off_table", "episode_length")}}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--tasks", default="duck-lift,stamp-stamp1,mug-drink3,cup-drink1")
+    parser.add_argument("--squeeze", type=float, default=0.3)
+    parser.add_argument("--synthesis", default="v2", choices=SYNTHESIS_VERSIONS)
+    parser.add_argument("--out", default=None, help="write the JSON record here (default: nowhere)")
+    args = parser.parse_args()
+    rows = [scripted(task, args.squeeze, args.synthesis) for task in resolve_tasks(args.tasks)]
+    print(f"Adroit, scripted grasp ({args.synthesis}, squeeze {args.squeeze}) and rigid carry along the reference")
+    print(f"{'task':16s} {'thumb':>6s} {'fingers (mm)':>26s} {'S':>6s} {'max lift':>9s} {'off table':>9s} {'length':>7s} {'arm lag':>8s} {'past range':>10s}")
+    for row in rows:
+        fingers = ", ".join(f"{k} {v:.1f}" for k, v in row["fingers_mm"].items())
+        print(f"{row['task']:16s} {row['thumb_mm']:6.1f} {fingers:>26s} {row['success']:6.3f} {100 * row['max_lift']:7.1f}cm "
+              f"{row['steps_off_table']:9d} {row['episode_length']:7d} {100 * row['arm_lag_m']:6.1f}cm {100 * row['beyond_range_m']:8.1f}cm")
+    write_record(args.out, {"settings": vars(args), "rows": rows})
+
+
+if __name__ == "__main__":
+    main()
