@@ -520,6 +520,12 @@ def test_typed_runs_resume_with_myodex_run_and_pin_the_prior(trained_run, tmp_pa
     assert main(["run", "ft", "--no-progress"]) == 0
     assert "2 iterations" in capsys.readouterr().out
     assert json.loads((tmp_path / "runs/ft/config.json").read_text())["init_from"] == pinned
+    # a fresh machine with the run's records and checkpoint but not its prior: the resume needs only its own
+    shutil.rmtree(prior)
+    store_job("ft", dataclasses.replace(job, iterations=3))
+    assert main(["run", "ft", "--no-progress"]) == 0
+    assert "3 iterations" in capsys.readouterr().out
+    assert json.loads((tmp_path / "runs/ft/config.json").read_text())["init_from"] == pinned
     with pytest.raises(ConfigMismatchError, match="seed: run has 0, now 7"):
         store_job("ft", dataclasses.replace(job, seed=7))
     assert main(["run", str(tmp_path)]) == 2  # not a run directory: a clear error

@@ -75,7 +75,27 @@ class FinetuneJob:
         return dataclasses.replace(self, prior=str(under_root(root, self.prior)))
 
     def execute(self, run_dir: Path, progress: bool) -> JobOutcome:
-        return _train(finetune_config(self, run_dir.parent, pinned_prior(run_dir)), run_dir, progress)
+        return _train(self._config(Path(run_dir)), run_dir, progress)
+
+    def _config(self, run_dir: Path) -> TrainConfig:
+        """The run's config: from the prior (``finetune_config``), or, for a run with a checkpoint whose
+        prior file is gone, from its own config.json with this job's budget, run options and overrides on
+        top (a resume loads only its own checkpoint; a changed setting still fails the resume check)."""
+        from myodex.rl.priors import shipped_policies
+        from myodex.rl.run_dir import RunDirectory
+
+        pinned = pinned_prior(run_dir)
+        if pinned is None or pinned in shipped_policies() or under_root(run_dir.parent, pinned).exists():
+            return finetune_config(self, run_dir.parent, pinned)
+        if RunDirectory(run_dir).latest_checkpoint() is None:
+            return finetune_config(self, run_dir.parent, pinned)  # names the missing prior
+        stored = TrainConfig.from_dict(json.loads((run_dir / "config.json").read_text()))
+        ppo = apply_overrides(stored.ppo, self.ppo)
+        return dataclasses.replace(
+            stored, iterations=budget_iterations(self.iterations, self.samples, ppo.samples_per_iteration),
+            seed=self.seed, num_envs=self.num_envs, eval_every=self.eval_every, eval_episodes=self.eval_episodes,
+            checkpoint_every=self.checkpoint_every, checkpoint_at=self.checkpoint_at, reset_log_std=self.reset_log_std,
+            env=apply_overrides(stored.env, self.env), ppo=ppo, off_policy=apply_overrides(stored.off_policy, self.off_policy))
 
 
 @dataclass(frozen=True)
