@@ -28,9 +28,10 @@ POSTURE_WEIGHT = 0.01  # per rad^2 from the start posture: among equal grasps, t
 # "v1" (ninth session): opposition as the cosine of the thumb's and the finger's directions from the centre of the
 # mesh piece the thumb touches; hand self-contacts and tendon limits unchecked. "v2" (tenth): opposition from the
 # object's outward surface normals at the digits' nearest points (on the cup's cylinder v1 passed a thumb and finger
-# nearly at right angles: v1 cosines -0.49 / 0.02, whose normals give -0.29 / -0.08; v2 finds -0.96 / -0.83);
-# contacts between hand geoms count as penetration (the Adroit's v1 duck grasp pressed two fingers 13 mm into each
-# other); samples projected onto the tendon limits (the Adroit's coupled distal finger joints).
+# nearly at right angles: v1 cosines -0.49 / 0.02, whose normals give -0.29 / -0.08; v2 finds -0.83 / -0.99);
+# contacts between hand geoms count as penetration (v1's cup grasp overlaps the MyoHand's own geoms by 11.4 mm, its
+# Adroit duck grasp two fingers by 4.6 mm); samples projected onto the tendon limits (the Adroit's coupled distal
+# finger joints). docs/environment.md has the measurements.
 SYNTHESIS_VERSIONS = ("v1", "v2")
 SEARCH = {"population": 96, "iterations": 30, "hand_std": 0.3, "translation_std": 0.02, "rotation_std": 0.1}
 
@@ -96,11 +97,9 @@ class GraspCost:
         return cost, {"thumb_mm": 1000 * nearest["thumb"][0], "fingers_mm": {k: 1000 * d for d, k in fingers},
                       "thumb_finger_cosine": opposition, "penetration_mm": 1000 * penetration}
 
-
     def _self_penetration(self) -> float:
-        """Summed depth (m) of the contacts between two hand geoms that the model lets collide (the Adroit's
-        fingers do: searched without this, its duck grasp pressed the middle and ring fingers 13 mm into each
-        other; the MyoHand's do not collide)."""
+        """Summed depth (m) of the contacts between two hand geoms that the model lets collide (a collision
+        pass on the posture ``__call__`` set)."""
         mujoco.mj_collision(self.model, self.data)
         contacts = self.data.contact[:self.data.ncon]
         return float(sum(-c.dist for c in contacts if c.dist < 0 and c.geom1 in self._hand_set and c.geom2 in self._hand_set))

@@ -119,4 +119,3 @@ def object_following_arm(model: mujoco.MjModel, arm_joint: int, arm_qpos: np.nda
     quat = rotations.multiply(motion, np.broadcast_to(start_quat, motion.shape))
     in_mount = rotations.multiply(np.broadcast_to(rotations.conjugate(mount), quat.shape), quat)
     return np.concatenate([(pos - origin) @ to_world, rotations.to_intrinsic_xyz(in_mount)], axis=1)
-
