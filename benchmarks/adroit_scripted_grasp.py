@@ -6,8 +6,9 @@ the joint targets move from the retargeted pre-grasp to the synthesised grasp (`
 the fingers press on the object), along a minimum-jerk path; then the hand targets hold and the arm
 targets carry the grasp rigidly along the reference object motion (``kinematics.object_following_arm``).
 Prints per task: the grasp's digit distances, S, highest lift, steps off the table, episode length, and
-while carrying: the largest lag of the arm slides behind their (clipped) targets and how far the wanted
-slide targets went past the servos' range.
+while carrying: the largest lag of the arm slides behind their (clipped) targets, how far the wanted
+slide targets went past the servos' range, the digits touching the object (contact sensors) when the carry
+starts and the mean grip term while carrying (1: thumb and two fingers on the object).
 
     python benchmarks/adroit_scripted_grasp.py [--tasks duck-lift,stamp-stamp1,mug-drink3,cup-drink1] \
         [--squeeze 0.3] [--synthesis v2] [--out FILE]
@@ -21,8 +22,8 @@ import numpy as np
 
 from myodex.bench import write_record
 from myodex.env import EnvConfig, TrackingBatch
-from myodex.env.grasp_synthesis import SYNTHESIS_VERSIONS, synthesised_grasp
-from myodex.env.kinematics import object_following_arm
+from myodex.env.grasp_synthesis import DIGITS, SYNTHESIS_VERSIONS, synthesised_grasp
+from myodex.env.kinematics import minimum_jerk, object_following_arm
 from myodex.env.muscle_hold import last_resting_frame, robot_start
 from myodex.robots import ARM_ROOT_JOINT, ROBOTS
 from myodex.tasks import CONTROL_DT, resolve_tasks
@@ -44,9 +45,10 @@ def scripted(task, squeeze: float, synthesis: str) -> dict:
                                quat[leave:])
     low, high = batch._ctrl_range.T
     lag = beyond = 0.0
+    grip, at_carry = [], None  # the grip term while carrying; which digits touch when the carry starts
     for step in range(task.horizon):
         phase = min(1.0, (step + 1) / leave)
-        wanted = pregrasp + (10 * phase**3 - 15 * phase**4 + 6 * phase**5) * (target - pregrasp)
+        wanted = pregrasp + minimum_jerk(phase) * (target - pregrasp)
         if step + 1 > leave:
             wanted[:ARM] = arm[step + 1 - leave]
         ctrl = np.clip(wanted[batch._actuated_qpos], low, high)
@@ -54,11 +56,16 @@ def scripted(task, squeeze: float, synthesis: str) -> dict:
         if step + 1 > leave:  # the slides behind their targets, and the targets past the servos' range
             lag = max(lag, float(np.abs(batch.backend.qpos[0, :3] - ctrl[:3]).max()))
             beyond = max(beyond, float(np.abs(wanted[:3] - ctrl[:3]).max()))
+            grip.append(float(batch.grip()[0]))
+        if step + 1 == leave:
+            touching = batch.backend.sensordata[0, batch._grip_columns] > 0
+            at_carry = [digit for digit, on in zip(DIGITS, touching) if on]
         if result.terminated[0] or result.truncated[0]:
             break
     metrics = batch.episode_metrics(0)
     return {"task": task.name, "thumb_mm": parts["thumb_mm"], "fingers_mm": parts["fingers_mm"],
             "thumb_finger_cosine": parts["thumb_finger_cosine"], "arm_lag_m": lag, "beyond_range_m": beyond,
+            "touching_at_carry": at_carry, "carry_grip": float(np.mean(grip)) if grip else 0.0,
             **{k: metrics[k] for k in ("success", "max_lift", "steps_off_table", "episode_length")}}
 
 
@@ -71,11 +78,12 @@ def main() -> None:
     args = parser.parse_args()
     rows = [scripted(task, args.squeeze, args.synthesis) for task in resolve_tasks(args.tasks)]
     print(f"Adroit, scripted grasp ({args.synthesis}, squeeze {args.squeeze}) and rigid carry along the reference")
-    print(f"{'task':16s} {'thumb':>6s} {'fingers (mm)':>26s} {'S':>6s} {'max lift':>9s} {'off table':>9s} {'length':>7s} {'arm lag':>8s} {'past range':>10s}")
+    print(f"{'task':16s} {'thumb':>6s} {'fingers (mm)':>26s} {'S':>6s} {'max lift':>9s} {'off table':>9s} {'length':>7s} {'arm lag':>8s} {'past range':>10s}  touching when the carry starts, mean grip while carrying")
     for row in rows:
         fingers = ", ".join(f"{k} {v:.1f}" for k, v in row["fingers_mm"].items())
         print(f"{row['task']:16s} {row['thumb_mm']:6.1f} {fingers:>26s} {row['success']:6.3f} {100 * row['max_lift']:7.1f}cm "
-              f"{row['steps_off_table']:9d} {row['episode_length']:7d} {100 * row['arm_lag_m']:6.1f}cm {100 * row['beyond_range_m']:8.1f}cm")
+              f"{row['steps_off_table']:9d} {row['episode_length']:7d} {100 * row['arm_lag_m']:6.1f}cm {100 * row['beyond_range_m']:8.1f}cm  "
+              f"{','.join(row['touching_at_carry'] or ['none'])}, {row['carry_grip']:.2f}")
     write_record(args.out, {"settings": vars(args), "rows": rows})
 
 

@@ -92,8 +92,8 @@ def carry(task, excitations: np.ndarray, args) -> list[dict]:
     ctrl[:, :NUM_ARM] = np.clip(start[:NUM_ARM], *batch._arm_ctrl_range.T)
     metrics: list[dict | None] = [None] * batch.num_envs
     arm = None
+    squeezed = np.clip(hold + np.array(args.squeeze)[:, None] * (excitations - hold), 0.0, 1.0)
     for step in range(task.horizon):
-        squeezed = np.clip(hold + np.array(args.squeeze)[:, None] * (excitations - hold), 0.0, 1.0)
         ctrl[:, NUM_ARM:] = excitations if step < leave else squeezed
         if step >= leave:
             if arm is None:

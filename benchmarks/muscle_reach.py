@@ -27,6 +27,7 @@ import numpy as np
 from myodex.bench import write_record
 from myodex.env import EnvConfig, TrackingBatch
 from myodex.env.grasp_synthesis import SYNTHESIS_VERSIONS
+from myodex.env.kinematics import minimum_jerk
 from myodex.env.muscle_hold import activations_for, grasp_start_levels, grasp_starts, muscle_gains, robot_start
 from myodex.env.observation import HAND_DOF, NUM_ARM
 from myodex.tasks import get_task
@@ -49,8 +50,7 @@ def servo_to(task, target: np.ndarray, args) -> dict:
     ctrl = np.zeros((1, model.nu))
     for step in range(args.steps):
         phase = min(1.0, (step + 1) / args.ramp)
-        blend = 10 * phase**3 - 15 * phase**4 + 6 * phase**5
-        wanted = start + blend * (goal - start)
+        wanted = start + minimum_jerk(phase) * (goal - start)
         q, dq = batch.backend.qpos[0].copy(), batch.backend.qvel[0].copy()
         gain, rest = muscle_gains(model, q, HAND, dq)
         ctrl[0, NUM_ARM:] = activations_for(gain, rest, args.kp * (wanted - q)[HAND] - args.kd * dq[HAND])

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from myodex.env.backend import RolloutBackend
+from myodex.env.kinematics import minimum_jerk
 from myodex.env.tracking import ACTION_SIZE
 
 
@@ -280,7 +281,7 @@ def grip_trial(env_tasks, excitation: np.ndarray, config=None, close_steps: int 
         backend.step(ctrl, batch.config.substeps)
     slip_gravity = np.linalg.norm(relative() - start, axis=1)
     phase = np.clip(np.arange(1, lift_steps + hold_steps + 1) / lift_steps, 0.0, 1.0)
-    rise = lift * (10 * phase**3 - 15 * phase**4 + 6 * phase**5)
+    rise = lift * minimum_jerk(phase)
     wrist_z = [batch._wrist.com(backend.qpos)[:, 2]]
     for height in rise:
         ctrl[:, 2] = np.minimum(arm_z + height, batch._arm_ctrl_range[2, 1])
@@ -331,7 +332,7 @@ def squeeze_controls(batch, test: GraspTest = GraspTest()) -> np.ndarray:
 
     steps = test.close_steps + test.lift_steps + test.hold_steps
     phase = np.clip((np.arange(1, steps + 1) - test.close_steps) / test.lift_steps, 0.0, 1.0)
-    rise = test.lift * (10 * phase**3 - 15 * phase**4 + 6 * phase**5)
+    rise = test.lift * minimum_jerk(phase)
     ctrl = np.repeat(batch.controls(np.zeros((batch.num_envs, ACTION_SIZE)))[None], steps, axis=0)
     ctrl[:, :, NUM_ARM:] = 0.05
     ctrl[:, :, closing_actuators(batch.backend.models[0])] = test.squeeze

@@ -125,8 +125,8 @@ def synthesised_grasp(task_name: str, physics, pregrasp: str, robot: str = "myoh
     """(nq,) posture with the object at rest, and its ``GraspCost`` parts: CEM over the arm's root and the
     hand joints (inside their ranges) from the demonstrated grasp of the last resting frame, out of the
     object (MyoHand), or from the pre-grasp (a robot without demonstrated joints); ``version``: one of
-    ``SYNTHESIS_VERSIONS``. Deterministic for a seed and version; v1 3-7 s per task on one idle core
-    (stamp-stamp1 3.3, mug-drink3 7.3), v2 about twice that."""
+    ``SYNTHESIS_VERSIONS``. Deterministic for a seed and version; on one idle core v1 3-8 s per MyoHand task,
+    v2 1.1-1.8x that (``benchmarks/grasp_synthesis_versions.py``)."""
     from myodex import physics as scene
     from myodex.env.muscle_hold import demonstrated_grasp, robot_start
     from myodex.env.retarget import project_tendons

@@ -119,3 +119,9 @@ def object_following_arm(model: mujoco.MjModel, arm_joint: int, arm_qpos: np.nda
     quat = rotations.multiply(motion, np.broadcast_to(start_quat, motion.shape))
     in_mount = rotations.multiply(np.broadcast_to(rotations.conjugate(mount), quat.shape), quat)
     return np.concatenate([(pos - origin) @ to_world, rotations.to_intrinsic_xyz(in_mount)], axis=1)
+
+
+def minimum_jerk(phase: np.ndarray | float) -> np.ndarray | float:
+    """The minimum-jerk blend 10 s^3 - 15 s^4 + 6 s^5 of a phase s in [0, 1]: 0 to 1 with zero velocity and
+    acceleration at both ends (planned approaches, scripted lifts and closings)."""
+    return 10 * phase**3 - 15 * phase**4 + 6 * phase**5

@@ -19,7 +19,7 @@ import numpy as np
 from myodex import physics, rotations
 from myodex.env.backend import RolloutBackend
 from myodex.env.config import EnvConfig
-from myodex.env.kinematics import BodyKinematics, object_following_arm
+from myodex.env.kinematics import BodyKinematics, minimum_jerk, object_following_arm
 from myodex.env.muscle_hold import grasp_start_levels, grasp_starts, task_hold_activations
 from myodex.env.observation import NUM_ARM, ObservationLayout, build_observation
 from myodex.env.reward import reward_terms
@@ -311,7 +311,7 @@ class TrackingBatch:
         rest[:, 2] = np.clip(rest[:, 2] + self.config.approach_lift, *self._hand_range[2])
         steps = self.config.approach_steps
         phase = np.arange(steps + 1) / steps
-        blend = 10 * phase**3 - 15 * phase**4 + 6 * phase**5  # minimum jerk
+        blend = minimum_jerk(phase)
         path = rest[None] + blend[:, None, None] * (pregrasp[None, :, hand] - rest[None])
         ctrl = np.zeros((len(env_ids), self.backend.nu))
         fell_back = np.zeros(len(env_ids), dtype=bool)

@@ -85,10 +85,9 @@ class FinetuneJob:
         from myodex.rl.run_dir import RunDirectory
 
         pinned = pinned_prior(run_dir)
-        if pinned is None or pinned in shipped_policies() or under_root(run_dir.parent, pinned).exists():
+        if (pinned is None or pinned in shipped_policies() or under_root(run_dir.parent, pinned).exists()
+                or RunDirectory(run_dir).latest_checkpoint() is None):  # the last: an error naming the prior
             return finetune_config(self, run_dir.parent, pinned)
-        if RunDirectory(run_dir).latest_checkpoint() is None:
-            return finetune_config(self, run_dir.parent, pinned)  # names the missing prior
         stored = TrainConfig.from_dict(json.loads((run_dir / "config.json").read_text()))
         ppo = apply_overrides(stored.ppo, self.ppo)
         return dataclasses.replace(
