@@ -223,7 +223,7 @@ def test_v2_grasp_synthesis_keeps_the_adroit_fingers_apart_and_inside_their_tend
     assert finger_overlap_mm(v2) < 0.5 and tendon_violation(model, v2) < 1e-6
     assert parts["thumb_mm"] < 2.5 and max(parts["fingers_mm"].values()) < 2.5 and max(parts["thumb_finger_cosine"]) < -0.5
     with pytest.raises(ValueError, match="grasp_synthesis"):
-        EnvConfig(grasp_synthesis="v3")
+        EnvConfig(grasp_synthesis="v9")
 
 
 def test_object_following_arm_carries_the_adroit_hand_on_its_rotated_mount():

@@ -241,15 +241,16 @@ def test_table_contact_sensor_tells_resting_from_lifted_and_gates_the_lift_bonus
 def test_shaping_terms_weighted_in_one_place():
     config = RewardConfig(lifted_tracking_scale=2.0, proximity_scale=0.5, proximity_sharpness=40.0,
                           hand_pose_scale=3.0, hand_pose_sharpness=5.0, coarse_tracking_scale=1.5,
-                          coarse_hand_pose_scale=0.5, coarse_hand_pose_sharpness=1.0)
+                          coarse_hand_pose_scale=0.5, coarse_hand_pose_sharpness=1.0, grasp_pose_scale=0.25,
+                          grasp_pose_sharpness=2.0)
     assert config.scales()["hand_pose"] == 3.0 and set(config.scales()) == {
         "tracking", "lift", "effort", "lifted_tracking", "proximity", "hand_pose", "coarse_tracking", "coarse_hand_pose",
-        "grip"}
+        "grip", "grasp_pose"}
     terms = reward_terms(
         config, position_error=np.array([0.0, 0.1]), orientation_error=np.zeros(2),
         object_height=np.zeros(2), target_height=np.array([0.05, 0.0]), lift_threshold=np.full(2, 0.02),
         muscle_activation=np.zeros((2, 39)), hand_object_distance=np.array([0.0, 0.05]),
-        hand_pose_error=np.array([0.0, 0.2]), hand_distance=np.array([0.0, 3.0]),
+        hand_pose_error=np.array([0.0, 0.2]), hand_distance=np.array([0.0, 3.0]), grasp_distance=np.array([0.0, 0.5]),
     )
     np.testing.assert_allclose(terms["lifted_tracking"], [2.0, 0.0])  # only where the reference is up
     np.testing.assert_allclose(terms["coarse_tracking"], [1.5, 1.5 * np.exp(-1.0)])  # 10 cm off: still 0.37
@@ -257,9 +258,10 @@ def test_shaping_terms_weighted_in_one_place():
     np.testing.assert_allclose(terms["proximity"], [0.5, 0.5 * np.exp(-2.0)])
     np.testing.assert_allclose(terms["hand_pose"], [3.0, 3.0 * np.exp(-1.0)])
     np.testing.assert_allclose(terms["coarse_hand_pose"], [0.5, 0.5 * np.exp(-3.0)])  # 3 rad off: still 0.05
+    np.testing.assert_allclose(terms["grasp_pose"], [0.25, 0.25 * np.exp(-1.0)])
     off = reward_terms(RewardConfig(), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), np.full(2, 0.02),
                        np.zeros((2, 39)))  # shaping off: no inputs needed
-    assert not off["hand_pose"].any() and not off["proximity"].any()
+    assert not off["hand_pose"].any() and not off["proximity"].any() and not off["grasp_pose"].any()
 
 
 def test_hand_pose_term_rewards_following_the_demonstrated_hand():
@@ -286,6 +288,25 @@ def test_coarse_hand_pose_term_aims_at_the_reachable_demonstrated_hand():
     pregrasp = TrackingBatch([task], EnvConfig(reward=RewardConfig(coarse_hand_pose_scale=1.0)))
     pregrasp.step_count[:] = step - 1
     assert 0.01 < pregrasp.step_kinematic().terms["coarse_hand_pose"][0] < 0.2  # the grasp ~3 rad away, still paid
+
+
+@pytest.mark.parametrize("robot", ["myohand", "adroit"])
+def test_grasp_pose_term_aims_at_the_synthesised_grasp_of_the_hand(robot):
+    from myodex.env.grasp_synthesis import synthesised_grasp
+
+    task = get_task("stamp-stamp1")  # its synthesised grasps are searched by the grasp-synthesis tests too (cached)
+    config = EnvConfig(robot=robot, reward=RewardConfig(grasp_pose_scale=2.0, grasp_pose_sharpness=1.5))
+    batch = TrackingBatch([task] * 3, config)
+    grasp = synthesised_grasp(task.name, config.physics, config.pregrasp, robot)[0]
+    arm, dofs = batch.robot.arm_dofs, batch.robot.robot_dofs
+    pregrasp = batch.backend.qpos[1, :dofs].copy()
+    batch.backend.qpos[[0, 2], :dofs] = grasp[:dofs]
+    batch.backend.qpos[2, :arm] = pregrasp[:arm]  # the arm elsewhere: the term measures the hand's joints only
+    terms = batch.step_kinematic().terms
+    np.testing.assert_allclose(terms["grasp_pose"][[0, 2]], 2.0, atol=1e-9)
+    distance = np.linalg.norm((pregrasp - grasp[:dofs])[arm:])
+    assert distance > 0.3 and terms["grasp_pose"][1] == pytest.approx(2.0 * np.exp(-1.5 * distance))
+    assert not TrackingBatch([task], EnvConfig(robot=robot)).step_kinematic().terms["grasp_pose"].any()  # off by default
 
 
 @pytest.mark.parametrize("robot", ["myohand", "adroit"])
@@ -390,6 +411,34 @@ def test_v2_grasp_synthesis_grasps_the_cup_from_opposite_sides():
     assert parts["thumb_mm"] < 2.0 and max(parts["fingers_mm"].values()) < 2.5 and parts["penetration_mm"] == 0
     assert max(parts["thumb_finger_cosine"]) < -0.5  # squeezed between surfaces that face away from each other
     assert EnvConfig().grasp_synthesis == "v1"  # runs from before the option resume with their starts
+
+
+def test_v3_grasp_synthesis_keeps_the_arm_at_the_pregrasp_at_every_start_level(monkeypatch):
+    """v1/v2 move the arm too, so their near-grasp starts displace it from where action 0 holds it; v3 searches the
+    hand alone. A short search (the property holds for any search length) keeps this test fast; the caches are
+    cleared so that no other test sees its grasps."""
+    from myodex.env import grasp_synthesis
+    from myodex.env.muscle_hold import grasp_starts, robot_start
+
+    monkeypatch.setitem(grasp_synthesis.SEARCH, "iterations", 3)
+    monkeypatch.setitem(grasp_synthesis.SEARCH, "population", 16)
+    task, config = get_task("duck-lift"), EnvConfig()
+    pregrasp = robot_start(task.name, config.physics, config.pregrasp)
+    try:
+        for cache in (grasp_synthesis.synthesised_grasp, grasp_starts):
+            cache.cache_clear()
+        v2 = grasp_synthesis.synthesised_grasp(task.name, config.physics, config.pregrasp, version="v2")[0]
+        v3, parts = grasp_synthesis.synthesised_grasp(task.name, config.physics, config.pregrasp, version="v3")
+        assert np.abs(v2[:6] - pregrasp[:6]).max() > 0.005  # v2 starts from the demonstrated arm and moves it
+        np.testing.assert_array_equal(v3[:6], pregrasp[:6])
+        assert np.linalg.norm((v3 - pregrasp)[6:29]) > 0.3 and "thumb_finger_cosine" in parts  # the hand does move
+        levels = grasp_starts(task.name, config.physics, config.pregrasp, "synthesised", levels=4, synthesis="v3")
+        np.testing.assert_array_equal(levels[:, :6], np.broadcast_to(pregrasp[:6], (4, 6)))
+    finally:
+        for cache in (grasp_synthesis.synthesised_grasp, grasp_starts):
+            cache.cache_clear()
+    with pytest.raises(ValueError, match="'v3'"):
+        EnvConfig(grasp_synthesis="v4")
 
 
 def test_frontier_curriculum_moves_the_grasp_starts_toward_the_pregrasp_as_levels_are_mastered():

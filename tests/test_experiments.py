@@ -78,10 +78,19 @@ def _check_smoke(root, tmp_path):
     assert student["distill"]["samples_per_expert"] == 1000
 
 
-def test_smoke_pipeline_local_pool_then_rerun_is_idempotent(tmp_path):
+def test_smoke_pipeline_on_ray_then_rerun_on_the_local_pool_is_idempotent(tmp_path):
+    """The whole pipeline through the ray executor (where runs execute, and each dependent waiting for its inputs:
+    the fine-tunings for their prior and student, the evaluations for their checkpoints); then the local pool
+    (the default executor, also under test_a_failed_run_blocks_its_dependents_only) finds every run done."""
+    pytest.importorskip("ray")
+    import ray
+
     root = tmp_path / "smoke"
     messages = []
-    states = run_plan(plan_experiment("smoke"), root, workers=2, log=messages.append)
+    try:
+        states = run_plan(plan_experiment("smoke"), root, workers=2, ray_address="local", log=messages.append)
+    finally:
+        ray.shutdown()
     assert set(states.values()) == {"done"}, "\n".join(messages)
     _check_smoke(root, tmp_path)
     again = []
@@ -99,27 +108,6 @@ def test_smoke_pipeline_local_pool_then_rerun_is_idempotent(tmp_path):
     assert "## muscle synergies (synergy)" in text and "![vaf](synergy0_vaf.png)" in text
     # the report shows the analysis' own figure
     assert (tmp_path / "report2" / "synergy0_vaf.png").read_bytes() == (root / "synergy" / "vaf.png").read_bytes()
-
-
-def test_a_plan_runs_on_ray_local_in_dependency_order(tmp_path):
-    """The ray executor on a two-run graph (the whole pipeline's outputs are checked on the local pool
-    above; here only what ray changes: where runs execute and that a dependent waits for its input)."""
-    pytest.importorskip("ray")
-    import ray
-    from myodex.experiments.jobs import EvalJob
-
-    plan = Plan("custom", 1.0, ["mouse-lift"], runs=[
-        Run("trained", _tiny_train_job()),
-        Run("evaluated", EvalJob("trained", out="evaluated/eval.json", episodes=1), ("trained",)),
-    ])
-    try:
-        states = run_plan(plan, tmp_path, workers=2, ray_address="local", log=lambda _: None)
-    finally:
-        ray.shutdown()
-    assert states == {"trained": "done", "evaluated": "done"}  # the evaluation found the trained checkpoint
-    assert json.loads((tmp_path / "trained" / "run.json").read_text())["kind"] == "train"
-    evaluation = json.loads((tmp_path / "evaluated" / "eval.json").read_text())
-    assert "mouse-lift" in json.dumps(evaluation)
 
 
 def _tiny_train_job(task="mouse-lift"):

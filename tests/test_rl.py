@@ -470,15 +470,17 @@ def test_exploration_decay_waits_for_stochastic_success(tmp_path):
         PPOConfig(log_std_decay_success=0.5)
     with pytest.raises(ValueError, match="--eval-every > 0"):
         _tiny(eval_every=0, ppo=ppo)
-    # success 0 is reached at the first evaluation: the std is at its floor after 64 + 64 samples ...
+    # success 0 is reached at the first evaluation: the std is at its floor after 64 + 64 samples, so the third
+    # rollout is capped there ...
     fired = dataclasses.replace(ppo, log_std_decay_success=0.0)
-    train(_tiny(iterations=4, eval_every=1, checkpoint_every=4, ppo=fired), tmp_path / "fired", progress=False)
-    log_std = TrainedPolicy.load(tmp_path / "fired" / "checkpoints" / "iter_4.zip").model.policy.log_std
+    one_task = dict(tasks="mouse-lift", iterations=3, eval_every=1, checkpoint_every=3)
+    train(_tiny(ppo=fired, **one_task), tmp_path / "fired", progress=False)
+    log_std = TrainedPolicy.load(tmp_path / "fired" / "checkpoints" / "iter_3.zip").model.policy.log_std
     assert log_std.detach().numpy().max() < -2.99
     # ... and an unreachable success keeps the cap at log_std_init (entropy pushes the std against it)
     never = dataclasses.replace(ppo, log_std_decay_success=1.5)
-    train(_tiny(iterations=4, eval_every=1, checkpoint_every=4, ppo=never), tmp_path / "never", progress=False)
-    log_std = TrainedPolicy.load(tmp_path / "never" / "checkpoints" / "iter_4.zip").model.policy.log_std
+    train(_tiny(ppo=never, **one_task), tmp_path / "never", progress=False)
+    log_std = TrainedPolicy.load(tmp_path / "never" / "checkpoints" / "iter_3.zip").model.policy.log_std
     assert -1.7 < log_std.detach().numpy().min() and log_std.detach().numpy().max() < -1.59
 
 
@@ -678,6 +680,13 @@ def test_shoulder_noise_starts_at_its_own_std_and_survives_resume_and_reset(tmp_
     assert every.ppo_config() == reach.ppo_config()
     adroit = get_recipe("adroit-shaped").env_config()
     assert adroit.robot == "adroit" and adroit.reward.grip_scale == 1.0 and adroit.held_init == 0.25
+    frontier = get_recipe("shaped-grasp-frontier").env_config()
+    assert get_recipe("shaped-grasp-pose").env_config() == dataclasses.replace(
+        frontier, reward=dataclasses.replace(frontier.reward, grasp_pose_scale=1.0))
+    adroit_grasp = get_recipe("adroit-grasp").env_config()
+    assert adroit_grasp == dataclasses.replace(
+        adroit, grasp_init=0.25, grasp_target="synthesised", grasp_synthesis="v2", grasp_levels=10,
+        grasp_schedule="frontier", reward=dataclasses.replace(adroit.reward, grasp_pose_scale=1.0, lift_off_table=True))
 
 
 def test_training_episodes_log_their_reward_terms_per_task():

@@ -46,13 +46,21 @@ class RewardConfig:
     # contact sensors). It pays for holding the object between opposed digits, which the pose terms
     # cannot express (the demonstrated postures penetrate the object and are out of the joint ranges).
     grip_scale: float = 0.0
+    # A pose term toward the grasp the near-grasp starts lead to: exp(-k |q_hand - q_grasp|) over the hand's
+    # joints, q_grasp the task's synthesised grasp (grasp_synthesis.synthesised_grasp, EnvConfig.grasp_synthesis).
+    # The demonstrated postures the hand-pose terms above aim at do not hold every object (stamp-stamp1's holds
+    # the thumb 24 mm off the stamp); the synthesised one does, and a policy that lifts from half of the way to it
+    # is paid for closing toward it from the pre-grasp. Works on any robot (no demonstrated joints needed).
+    grasp_pose_scale: float = 0.0
+    grasp_pose_sharpness: float = 1.0  # 1/rad
 
     def scales(self) -> dict[str, float]:
         """Each reward term's weight, by term name (applied in one place: ``reward.reward_terms``)."""
         return {"tracking": self.tracking_scale, "lift": self.lift_scale, "effort": self.effort_scale,
                 "lifted_tracking": self.lifted_tracking_scale, "proximity": self.proximity_scale,
                 "hand_pose": self.hand_pose_scale, "coarse_tracking": self.coarse_tracking_scale,
-                "coarse_hand_pose": self.coarse_hand_pose_scale, "grip": self.grip_scale}
+                "coarse_hand_pose": self.coarse_hand_pose_scale, "grip": self.grip_scale,
+                "grasp_pose": self.grasp_pose_scale}
 
 
 @dataclass(frozen=True)
@@ -94,8 +102,9 @@ class EnvConfig:
     # or "synthesised" (env/grasp_synthesis: thumb and two fingers on the object, opposite, inside the ranges)
     grasp_target: Literal["demonstrated", "synthesised"] = "demonstrated"
     # The version of the grasp search (grasp_synthesis.SYNTHESIS_VERSIONS): "v1" (the default, so that runs from before
-    # the option resume with the same starts) or "v2" (opposition from surface normals, hand self-contacts, tendon limits)
-    grasp_synthesis: Literal["v1", "v2"] = "v1"
+    # the option resume with the same starts), "v2" (opposition from surface normals, hand self-contacts, tendon limits)
+    # or "v3" (v2 with the arm held at the pre-grasp: starts on the way there leave the arm where action 0 holds it)
+    grasp_synthesis: Literal["v1", "v2", "v3"] = "v1"
     grasp_levels: int = 4  # grasp_init starts 1/n, 2/n, ..., all of the way to the grasp
     # How grasp_init picks a level: "uniform"; or "frontier", a reverse curriculum (Florensa et al. 2017):
     # most of those starts at the levels just below the lowest one the policy already lifts from, so the
@@ -149,8 +158,8 @@ class EnvConfig:
             raise ValueError("reference_init is a fraction of resets and must be in [0, 1]")
         if self.grasp_levels < 1:
             raise ValueError(f"grasp_levels is the number of start levels toward the grasp (>= 1), got {self.grasp_levels}")
-        if self.grasp_synthesis not in ("v1", "v2"):
-            raise ValueError(f"grasp_synthesis must be 'v1' or 'v2', got {self.grasp_synthesis!r}")
+        if self.grasp_synthesis not in ("v1", "v2", "v3"):
+            raise ValueError(f"grasp_synthesis must be 'v1', 'v2' or 'v3', got {self.grasp_synthesis!r}")
         if self.grasp_schedule not in ("uniform", "frontier"):
             raise ValueError(f"grasp_schedule must be 'uniform' or 'frontier', got {self.grasp_schedule!r}")
         if self.grasp_target not in ("demonstrated", "synthesised"):

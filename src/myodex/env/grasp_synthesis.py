@@ -31,8 +31,14 @@ POSTURE_WEIGHT = 0.01  # per rad^2 from the start posture: among equal grasps, t
 # nearly at right angles: v1 cosines -0.49 / 0.02, whose normals give -0.29 / -0.08; v2 finds -0.83 / -0.99);
 # contacts between hand geoms count as penetration (v1's cup grasp overlaps the MyoHand's own geoms by 11.4 mm, its
 # Adroit duck grasp two fingers by 4.6 mm); samples projected onto the tendon limits (the Adroit's coupled distal
-# finger joints). docs/environment.md has the measurements.
-SYNTHESIS_VERSIONS = ("v1", "v2")
+# finger joints). "v3" (eleventh): v2's cost with the arm held at the pre-grasp, the hand's joints searched alone.
+# The v1/v2 grasps move the arm too (stamp-stamp1: 4.6 cm), so a start part of the way there displaces the arm from
+# the pre-grasp posture its action 0 holds: the servos then swing the hand back at the start, a motion the stamp
+# policy uses to tip the stamp into its hand and that no pre-grasp start has (docs/learning.md, "Eleventh
+# session"). docs/environment.md has the measurements.
+SYNTHESIS_VERSIONS = ("v1", "v2", "v3")
+NORMAL_VERSIONS = ("v2", "v3")  # opposition from surface normals, self-contacts, tendon limits
+HAND_ONLY_VERSIONS = ("v3",)  # the arm stays at the pre-grasp
 SEARCH = {"population": 96, "iterations": 30, "hand_std": 0.3, "translation_std": 0.02, "rotation_std": 0.1}
 
 
@@ -82,7 +88,7 @@ class GraspCost:
         opposition = []
         for _, finger in fingers:  # cosine of the object's surface normals under the thumb and the finger
             if thumb_piece >= 0 and nearest[finger][2] >= 0:
-                if self.version == "v2":
+                if self.version in NORMAL_VERSIONS:
                     u, v = nearest["thumb"][3], nearest[finger][3]
                 else:
                     centre = self.data.geom_xpos[thumb_piece]
@@ -91,7 +97,7 @@ class GraspCost:
                 cost += (1.0 + opposition[-1]) / 2
         penetration = sum(max(-self._distance(g, o) - SQUEEZE, 0.0) for g in self.hand_geoms for o in self.object_geoms)
         penetration += sum(max(-self._distance(g, o), 0.0) for g in self.hand_geoms for o in self.table_geoms)
-        if self.version == "v2":
+        if self.version in NORMAL_VERSIONS:
             penetration += self._self_penetration()
         cost += (penetration / 0.001) ** 2 + POSTURE_WEIGHT * float(np.sum((robot_qpos - self.qpos[:self.dofs]) ** 2))
         return cost, {"thumb_mm": 1000 * nearest["thumb"][0], "fingers_mm": {k: 1000 * d for d, k in fingers},
@@ -125,7 +131,8 @@ def synthesised_grasp(task_name: str, physics, pregrasp: str, robot: str = "myoh
     """(nq,) posture with the object at rest, and its ``GraspCost`` parts: CEM over the arm's root and the
     hand joints (inside their ranges) from the demonstrated grasp of the last resting frame, out of the
     object (MyoHand), or from the pre-grasp (a robot without demonstrated joints); ``version``: one of
-    ``SYNTHESIS_VERSIONS``. Deterministic for a seed and version; on one idle core v1 3-8 s per MyoHand task,
+    ``SYNTHESIS_VERSIONS`` (``HAND_ONLY_VERSIONS``: the arm fixed at the pre-grasp, the MyoHand's search started from
+    the demonstrated hand on that arm). Deterministic for a seed and version; on one idle core v1 3-8 s per MyoHand task,
     v2 1.1-1.8x that (``benchmarks/grasp_synthesis_versions.py``)."""
     from myodex import physics as scene
     from myodex.env.muscle_hold import demonstrated_grasp, robot_start
@@ -136,18 +143,27 @@ def synthesised_grasp(task_name: str, physics, pregrasp: str, robot: str = "myoh
     task, hand = get_task(task_name), get_robot(robot)
     model = scene.load_model(task.object, physics, robot)
     start = demonstrated_grasp(task_name, physics, pregrasp) if hand.muscles else robot_start(task_name, physics, pregrasp, robot)
+    hand_only = version in HAND_ONLY_VERSIONS
+    if hand_only and hand.muscles:  # the demonstrated hand on the pre-grasp arm, out of the object
+        from myodex.env.muscle_hold import repair_posture
+
+        start = start.copy()
+        start[:NUM_ARM] = robot_start(task_name, physics, pregrasp, robot)[:NUM_ARM]
+        start = repair_posture(model, start, slice(NUM_ARM, hand.robot_dofs), model.body(task.object).id, object_only=True)
     cost = GraspCost(model, start, model.body(task.object).id, hand, version)
     dofs = hand.robot_dofs
     low, high = model.jnt_range[:dofs].T
     std = np.full(dofs, SEARCH["hand_std"])
     std[:3], std[3:NUM_ARM] = SEARCH["translation_std"], SEARCH["rotation_std"]
+    if hand_only:
+        std[:NUM_ARM] = 0.0
     mean, rng = start[:dofs].copy(), np.random.default_rng(seed)
     population = SEARCH["population"]
     best_cost, best, parts = np.inf, mean, {}
     for _ in range(SEARCH["iterations"]):
         samples = np.clip(mean + std * rng.standard_normal((population, dofs)), low, high)
         samples[0] = mean
-        if version == "v2" and model.tendon_limited.any():  # the Adroit's; the MyoHand has none
+        if version in NORMAL_VERSIONS and model.tendon_limited.any():  # the Adroit's; the MyoHand has none
             samples = project_tendons(model, np.concatenate([samples, np.repeat(start[None, dofs:], population, 0)], 1), dofs)[:, :dofs]
         scored = [cost(q) for q in samples]
         order = np.argsort([c for c, _ in scored])
@@ -155,6 +171,8 @@ def synthesised_grasp(task_name: str, physics, pregrasp: str, robot: str = "myoh
             best_cost, best, parts = scored[order[0]][0], samples[order[0]].copy(), scored[order[0]][1]
         elites = samples[order[: population // 8]]
         mean, std = elites.mean(axis=0), np.maximum(elites.std(axis=0), 0.005)
+        if hand_only:
+            mean[:NUM_ARM], std[:NUM_ARM] = start[:NUM_ARM], 0.0
     qpos = start.copy()
     qpos[:dofs] = best
     return qpos, {"cost": float(best_cost), **parts}

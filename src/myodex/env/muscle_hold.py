@@ -151,7 +151,7 @@ def grasp_starts(task_name: str, physics, pregrasp: str, target: str = "demonstr
     demonstrated posture (clipped into the ranges) of the last reference frame on which the object still
     rests; there the fingers sit 7-26 mm inside the object (a kinematic squeeze), repaired they touch it,
     or not (stamp-stamp1). ``"synthesised"`` (any robot): ``grasp_synthesis.synthesised_grasp``, version
-    ``synthesis``."""
+    ``synthesis`` (a hand-only version keeps the arm at the pre-grasp at every level)."""
     from myodex import physics as scene
     from myodex.robots import get_robot
     from myodex.tasks import get_task
@@ -169,11 +169,16 @@ def grasp_starts(task_name: str, physics, pregrasp: str, target: str = "demonstr
         grasp = _demonstrated_posture(task, model)
     else:
         raise ValueError(f"grasp target must be 'demonstrated' or 'synthesised', got {target!r}")
+    from myodex.env.grasp_synthesis import HAND_ONLY_VERSIONS
+
+    # a grasp searched with the arm at the pre-grasp keeps it there: repaired out of the object by the hand alone
+    repaired = (slice(get_robot(robot).arm_dofs, dofs.stop) if target == "synthesised" and synthesis in HAND_ONLY_VERSIONS
+                else dofs)
     postures = []
     for level in grasp_start_levels(levels):
         qpos = start.copy()
         qpos[dofs] = start[dofs] + level * (grasp - start[dofs])
-        postures.append(repair_posture(model, qpos, dofs, model.body(task.object).id, object_only=True))
+        postures.append(repair_posture(model, qpos, repaired, model.body(task.object).id, object_only=True))
     return np.array(postures)
 
 

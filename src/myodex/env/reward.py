@@ -19,6 +19,7 @@ def reward_terms(
     hand_object_distance: np.ndarray | None = None,  # (N,) m, object COM to wrist
     hand_pose_error: np.ndarray | None = None,  # (N,) rad^2, |q_robot - q_demonstrated(t)|^2 (arm and hand)
     hand_distance: np.ndarray | None = None,  # (N,) rad, |q_hand - q_demonstrated(t)| (the hand's joints only)
+    grasp_distance: np.ndarray | None = None,  # (N,) rad, |q_hand - q_synthesised_grasp| (the hand's joints only)
     grip: np.ndarray | None = None,  # (N,) in [0, 1], thumb-finger opposition on the object (TrackingBatch.grip)
     object_on_table: np.ndarray | None = None,  # (N,) bool, the object touches the table (lift_off_table)
 ) -> dict[str, np.ndarray]:
@@ -39,5 +40,6 @@ def reward_terms(
         "coarse_tracking": lambda: np.exp(-config.coarse_position_sharpness * position_error),
         "coarse_hand_pose": lambda: np.exp(-config.coarse_hand_pose_sharpness * hand_distance),
         "grip": lambda: grip,
+        "grasp_pose": lambda: np.exp(-config.grasp_pose_sharpness * grasp_distance),
     }
     return {name: scales[name] * term() if scales[name] else zero.copy() for name, term in unscaled.items()}

@@ -19,6 +19,7 @@ import numpy as np
 from myodex import physics, rotations
 from myodex.env.backend import RolloutBackend
 from myodex.env.config import EnvConfig
+from myodex.env.grasp_synthesis import synthesised_grasp
 from myodex.env.kinematics import BodyKinematics, minimum_jerk, object_following_arm
 from myodex.env.muscle_hold import grasp_start_levels, grasp_starts, task_hold_activations
 from myodex.env.observation import NUM_ARM, ObservationLayout, build_observation
@@ -230,6 +231,11 @@ class TrackingBatch:
             self._grasp_starts = np.array([
                 grasp_starts(t.name, self.config.physics, self.config.pregrasp, self.config.grasp_target, self.robot.name,
                              self.config.grasp_levels, self.config.grasp_synthesis)
+                for t in self.unique_tasks])
+        if self.config.reward.grasp_pose_scale:  # (tasks, hand joints) the grasp_pose term's target
+            self._grasp_hand = np.array([
+                synthesised_grasp(t.name, self.config.physics, self.config.pregrasp, self.robot.name,
+                                  version=self.config.grasp_synthesis)[0][self.robot.arm_dofs:self.robot.robot_dofs]
                 for t in self.unique_tasks])
         if self.config.arm_action == "object":  # (tasks, steps, 6) shoulder targets at action 0
             model = self.backend.models[0]
@@ -490,7 +496,7 @@ class TrackingBatch:
         tgt_pos, tgt_quat = self.target_pose(self.step_count)
         position_error = np.linalg.norm(object_pos - tgt_pos, axis=1)
         orientation_error = rotations.angle_between(object_quat, tgt_quat)
-        hand_pose_error = hand_distance = None  # each computed only where its term is weighted
+        hand_pose_error = hand_distance = grasp_distance = None  # each computed only where its term is weighted
         shaping = self.config.reward
         grip = self.grip() if shaping.grip_scale else None
         on_table = self.on_table()
@@ -502,11 +508,14 @@ class TrackingBatch:
             if shaping.coarse_hand_pose_scale:
                 hand = slice(self.robot.arm_dofs, None)
                 hand_distance = np.linalg.norm(qpos[:, hand] - self._reachable_hand[self.task_index, step, hand], axis=1)
+        if shaping.grasp_pose_scale:
+            hand = self.backend.qpos[:, self.robot.arm_dofs:self.robot.robot_dofs]
+            grasp_distance = np.linalg.norm(hand - self._grasp_hand[self.task_index], axis=1)
         terms = reward_terms(
             self.config.reward, position_error, orientation_error, object_pos[:, 2], tgt_pos[:, 2],
             self._lift_threshold, self._muscle_activation(),
             hand_object_distance=np.linalg.norm(hand_to_object, axis=1), hand_pose_error=hand_pose_error,
-            hand_distance=hand_distance, grip=grip, object_on_table=on_table,
+            hand_distance=hand_distance, grasp_distance=grasp_distance, grip=grip, object_on_table=on_table,
         )
         reward = sum(terms.values())
         reward[failed] = 0.0

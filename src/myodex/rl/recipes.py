@@ -123,12 +123,21 @@ _GRASP_ALL = _REACH + ("reference_init=0.25", "grasp_init=0.25", "grasp_target=s
 # the grasp and never from 0.4 (a fortieth of the resets each); here most of the near-grasp starts sit at the
 # lowest level it already lifts from and the two below it, so the starts walk back toward the pre-grasp.
 _GRASP_FRONTIER = _GRASP_ALL + ("grasp_levels=10", "grasp_schedule=frontier")
+# And a pose term toward that grasp: the policy lifts from half of the way to it and not from 0.4; the term pays for
+# every step of the closing from the pre-grasp (exp(-|q_hand - q_grasp|): 0.17 at the stamp's pre-grasp, 0.41 half
+# of the way there).
+_GRASP_POSE = _GRASP_FRONTIER + ("grasp_pose_scale=1.0",)
 
 # The Adroit (position servos, no muscles, no demonstrated Adroit joints): the levers that need neither, on
 # shaped-harder's PPO updates: lifted-phase and broad tracking, no effort term, the lift curriculum, the grip
 # term and restarts where it held the object (its action 0 already holds the pre-grasp).
 _ADROIT = ("robot=adroit", "lifted_tracking_scale=1.0", "coarse_tracking_scale=1.0", "effort_scale=0.0",
            "object_weight=0.2", "object_weight_samples=1000000", "grip_scale=1.0", "held_init=0.25")
+# Plus the grasp levers that work without muscles (the Adroit has no demonstrated joints, so no reference states):
+# a quarter of the resets on 10 levels toward a synthesised grasp (v2: its tendons and finger collisions; v1 breaks
+# both on the Adroit) under the reverse curriculum, the pose term toward that grasp, the lift bonus only off the table.
+_ADROIT_GRASP = _ADROIT + ("grasp_init=0.25", "grasp_target=synthesised", "grasp_synthesis=v2", "grasp_levels=10",
+                           "grasp_schedule=frontier", "grasp_pose_scale=1.0", "lift_off_table=true")
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("paper", "the paper's PPO and reward (TCDM where it is silent) on myodex's physics defaults"),
@@ -189,9 +198,15 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
                                     "curriculum over them: most near-grasp starts at the lowest level the policy "
                                     "already lifts from and the two below it",
            env=_GRASP_FRONTIER, ppo=_REACH_PPO),
+    Recipe("shaped-grasp-pose", "'shaped-grasp-frontier' plus a pose term toward the synthesised grasp those "
+                                "starts lead to, exp(-|q_hand - q_grasp|): paid for closing the hand from the pre-grasp",
+           env=_GRASP_POSE, ppo=_REACH_PPO),
     Recipe("adroit-shaped", "the Adroit with the levers that need no muscles or demonstrated joints: lifted-phase and "
                             "broad tracking, no effort, the lift curriculum, the grip term, restarts where it held "
                             "the object; shaped-harder's PPO updates", env=_ADROIT, ppo=_HARDER_UPDATES),
+    Recipe("adroit-grasp", "'adroit-shaped' with starts on the way to a synthesised grasp (v2) under the reverse "
+                           "curriculum, the pose term toward that grasp and the lift bonus only off the table",
+           env=_ADROIT_GRASP, ppo=_HARDER_UPDATES),
     Recipe("shaped-follow", "'shaped-harder' with the shoulder's action 0 carrying the hand along the reference "
                             "object motion (arm_action=object) instead of holding the pre-grasp; no reference-state init",
            env=_FOLLOW, ppo=_HARDER_UPDATES),
