@@ -743,3 +743,28 @@ def test_object_following_arm_carries_the_pregrasp_hand_with_the_reference_objec
         EnvConfig(arm_action="object", reference_init=0.5)
     with pytest.raises(ValueError, match="arm_action must be"):
         EnvConfig(arm_action="demo")
+
+
+def test_grasp_arm_action_reaches_the_synthesised_grasp_arm_while_the_object_rests_then_carries_it():
+    """arm_action="grasp": action 0's shoulder target goes from the pre-grasp arm to the synthesised grasp's arm over
+    the resting frames (minimum jerk), then carries the hand with the reference object from there."""
+    from myodex.env.grasp_synthesis import synthesised_grasp
+    from myodex.env.kinematics import object_following_arm
+    from myodex.env.muscle_hold import last_resting_frame
+    from myodex.robots import ARM_ROOT_JOINT
+
+    task = get_task("duck-lift")
+    batch = TrackingBatch([task], EnvConfig(arm_action="grasp"), seed=0)
+    config, rest, base = batch.config, last_resting_frame(task), batch._arm_base[0]
+    grasp = synthesised_grasp(task.name, config.physics, config.pregrasp)[0][:6]
+    pregrasp = batch._init_qpos[0, :6]
+    assert np.abs(grasp - pregrasp).max() > 0.01  # the grasp moves the arm
+    np.testing.assert_allclose(base[0], pregrasp, atol=1e-12)
+    np.testing.assert_allclose(base[rest], grasp, atol=1e-12)
+    np.testing.assert_allclose(base[rest // 2], pregrasp + 0.5 * (grasp - pregrasp), atol=0.1 * np.abs(grasp - pregrasp).max())
+    model = batch.backend.models[0]
+    carried = object_following_arm(model, model.joint(ARM_ROOT_JOINT).id, grasp, batch._target_pos[0, rest:] + batch._object_rest,
+                                   batch._target_quat[0, rest:])
+    np.testing.assert_allclose(base[rest:], np.clip(carried, *batch._arm_ctrl_range.T), atol=1e-12)
+    with pytest.raises(ValueError, match="use one of them"):
+        EnvConfig(arm_action="grasp", reference_init=0.5)

@@ -84,7 +84,10 @@ class EnvConfig:
     # The base of the shoulder target: "pregrasp" (the paper's: the pre-grasp arm posture, constant), or
     # "object": the arm posture that carries the pre-grasp hand rigidly along the reference object motion
     # to the next step (clipped to the servos' range), so action 0 moves the arm where a held object must go.
-    arm_action: Literal["pregrasp", "object"] = "pregrasp"
+    # "grasp": from the pre-grasp arm to the synthesised grasp's arm (grasp_synthesis, minimum jerk) over the frames
+    # where the reference object rests, then carrying that grasp along the reference motion as "object" does: the
+    # stamp policy lifts from near-grasp starts only where their arm sits (benchmarks/start_arm_swap.py).
+    arm_action: Literal["pregrasp", "object", "grasp"] = "pregrasp"
     observe_activations: bool = False  # append the 39 muscle activations to the observation (myosuite does)
     reset: Literal["pregrasp", "approach"] = "pregrasp"  # approach: planned free-space reach first
     # repaired: inside joint ranges, out of object and table; repaired-hand: the first repair (wrist and
@@ -143,10 +146,10 @@ class EnvConfig:
             raise ValueError(f"pregrasp must be 'repaired', 'repaired-hand' or 'shipped', got {self.pregrasp!r}")
         if self.reset not in ("pregrasp", "approach"):
             raise ValueError(f"reset must be 'pregrasp' or 'approach', got {self.reset!r}")
-        if self.arm_action not in ("pregrasp", "object"):
-            raise ValueError(f"arm_action must be 'pregrasp' or 'object', got {self.arm_action!r}")
-        if self.arm_action == "object" and self.reference_init > 0:
-            raise ValueError("reference_init starts at the demonstrated arm posture, which arm_action='object' "
+        if self.arm_action not in ("pregrasp", "object", "grasp"):
+            raise ValueError(f"arm_action must be 'pregrasp', 'object' or 'grasp', got {self.arm_action!r}")
+        if self.arm_action != "pregrasp" and self.reference_init > 0:
+            raise ValueError(f"reference_init starts at the demonstrated arm posture, which arm_action={self.arm_action!r} "
                              "does not follow (the arm would jump at the first step); use one of them")
         if not 0 < self.arm_action_scale <= 1:
             raise ValueError("arm_action_scale is a fraction of the shoulder joints' half range, in (0, 1]")
@@ -203,7 +206,7 @@ class EnvConfig:
         robot = ROBOTS[self.robot]
         myohand_only = {
             "muscle_action": self.muscle_action != "sigmoid", "observe_activations": self.observe_activations,
-            "arm_action_scale": self.arm_action_scale != 1.0, "arm_action='object'": self.arm_action != "pregrasp",
+            "arm_action_scale": self.arm_action_scale != 1.0, "arm_action other than 'pregrasp'": self.arm_action != "pregrasp",
             "reset='approach'": self.reset == "approach",
             "reference_init (demonstrated MyoHand joints)": self.reference_init > 0,
             "grasp_init toward the demonstrated grasp (MyoHand joints; grasp_target='synthesised' works on any robot)":

@@ -21,7 +21,7 @@ from myodex.env.backend import RolloutBackend
 from myodex.env.config import EnvConfig
 from myodex.env.grasp_synthesis import synthesised_grasp
 from myodex.env.kinematics import BodyKinematics, minimum_jerk, object_following_arm
-from myodex.env.muscle_hold import grasp_start_levels, grasp_starts, task_hold_activations
+from myodex.env.muscle_hold import grasp_start_levels, grasp_starts, last_resting_frame, task_hold_activations
 from myodex.env.observation import NUM_ARM, ObservationLayout, build_observation
 from myodex.env.reward import reward_terms
 from myodex.robots import ARM_ROOT_JOINT, ROBOTS, get_robot
@@ -237,11 +237,25 @@ class TrackingBatch:
                 synthesised_grasp(t.name, self.config.physics, self.config.pregrasp, self.robot.name,
                                   version=self.config.grasp_synthesis)[0][self.robot.arm_dofs:self.robot.robot_dofs]
                 for t in self.unique_tasks])
-        if self.config.arm_action == "object":  # (tasks, steps, 6) shoulder targets at action 0
-            model = self.backend.models[0]
-            arm = [object_following_arm(model, model.joint(ARM_ROOT_JOINT).id, start[:NUM_ARM], p + self._object_rest, q)
-                   for start, p, q in zip(init_qpos, self._target_pos, self._target_quat)]
+        if self.config.arm_action != "pregrasp":  # (tasks, steps, 6) shoulder targets at action 0
+            arm = [self._arm_path(task, start[:NUM_ARM], p, q)
+                   for task, start, p, q in zip(self.unique_tasks, init_qpos, self._target_pos, self._target_quat)]
             self._arm_base = np.clip(np.array(arm), self._arm_ctrl_range[:, 0], self._arm_ctrl_range[:, 1])
+
+    def _arm_path(self, task: Task, pregrasp_arm: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
+        """The shoulder's action-0 targets over the reference steps (``EnvConfig.arm_action``): the pre-grasp arm
+        carried with the object ("object"), or first moved to the synthesised grasp's arm over the resting frames
+        and carried from there ("grasp")."""
+        model = self.backend.models[0]
+        root = model.joint(ARM_ROOT_JOINT).id
+        if self.config.arm_action == "object":
+            return object_following_arm(model, root, pregrasp_arm, pos + self._object_rest, quat)
+        grasp_arm = synthesised_grasp(task.name, self.config.physics, self.config.pregrasp, self.robot.name,
+                                      version=self.config.grasp_synthesis)[0][:NUM_ARM]
+        rest = last_resting_frame(task)
+        reach = pregrasp_arm + minimum_jerk(np.arange(rest) / rest)[:, None] * (grasp_arm - pregrasp_arm)
+        carry = object_following_arm(model, root, grasp_arm, pos[rest:] + self._object_rest, quat[rest:])
+        return np.concatenate([reach, carry])
 
     # ------------------------------------------------------------------ state
     def reset(self, env_ids: np.ndarray) -> None:
@@ -369,7 +383,7 @@ class TrackingBatch:
 
     def _muscle_controls(self, actions: np.ndarray) -> np.ndarray:
         ctrl = np.empty_like(actions)
-        if self.config.arm_action == "object":
+        if self.config.arm_action != "pregrasp":
             base = self._arm_base[self.task_index, np.minimum(self.step_count + 1, self._arm_base.shape[1] - 1)]
         else:
             base = self._init_qpos[:, :NUM_ARM]
