@@ -53,6 +53,9 @@ def main() -> None:
     trained = policy.train_config.env
     if trained.grasp_init <= 0 or trained.grasp_target != "synthesised":
         parser.error("the checkpoint was not trained with starts toward a synthesised grasp (grasp_init, grasp_target)")
+    if trained.arm_action != "pregrasp":
+        parser.error(f"the checkpoint's arm_action is {trained.arm_action!r}: this probe moves the constant pre-grasp base "
+                     "(arm_action='pregrasp') only")
     levels = grasp_start_levels(trained.grasp_levels)
     if not any(abs(args.level - level) < 1e-9 for level in levels):
         parser.error(f"--level {args.level} is not one of the checkpoint's levels {levels}")
