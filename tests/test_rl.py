@@ -684,7 +684,8 @@ def test_shoulder_noise_starts_at_its_own_std_and_survives_resume_and_reset(tmp_
     assert get_recipe("shaped-grasp-pose").env_config() == dataclasses.replace(
         frontier, reward=dataclasses.replace(frontier.reward, grasp_pose_scale=1.0))
     pose = get_recipe("shaped-grasp-pose").env_config()
-    assert get_recipe("shaped-grasp-arm").env_config() == dataclasses.replace(pose, arm_action="grasp", reference_init=0.0)
+    assert get_recipe("shaped-grasp-arm").env_config() == dataclasses.replace(pose, arm_action="grasp", reference_init=0.0,
+                                                                               grasp_synthesis="v2")
     adroit_grasp = get_recipe("adroit-grasp").env_config()
     assert adroit_grasp == dataclasses.replace(
         adroit, grasp_init=0.25, grasp_target="synthesised", grasp_synthesis="v2", grasp_levels=10,

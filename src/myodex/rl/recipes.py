@@ -129,8 +129,10 @@ _GRASP_FRONTIER = _GRASP_ALL + ("grasp_levels=10", "grasp_schedule=frontier")
 _GRASP_POSE = _GRASP_FRONTIER + ("grasp_pose_scale=1.0",)
 # And action 0's arm reaching the grasp's arm over the resting frames, then carrying it (no reference states: their
 # demonstrated arm is not on that path). The stamp policy lifts from a near-grasp start's arm posture with the
-# pre-grasp hand and never from the pre-grasp arm with the start's hand (benchmarks/start_arm_swap.py).
-_GRASP_ARM = _GRASP_POSE + ("arm_action=grasp", "reference_init=0.0")
+# pre-grasp hand and never from the pre-grasp arm with the start's hand (benchmarks/start_arm_swap.py). Grasp
+# synthesis v2 for every task: v1's cup grasp overlaps the hand's own geoms by 11.4 mm with almost no opposition
+# (normal cosines -0.29 / -0.08), v2's has none and -0.83 / -0.99; on the stamp both oppose (docs/environment.md).
+_GRASP_ARM = _GRASP_POSE + ("arm_action=grasp", "reference_init=0.0", "grasp_synthesis=v2")
 
 # The Adroit (position servos, no muscles, no demonstrated Adroit joints): the levers that need neither, on
 # shaped-harder's PPO updates: lifted-phase and broad tracking, no effort term, the lift curriculum, the grip
@@ -205,9 +207,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("shaped-grasp-pose", "'shaped-grasp-frontier' plus a pose term toward the synthesised grasp those "
                                 "starts lead to, exp(-|q_hand - q_grasp|): paid for closing the hand from the pre-grasp",
            env=_GRASP_POSE, ppo=_REACH_PPO),
-    Recipe("shaped-grasp-arm", "'shaped-grasp-pose' with the shoulder's action 0 reaching the synthesised grasp's arm "
-                               "while the object rests and carrying it along the reference from there; no reference-state "
-                               "starts", env=_GRASP_ARM, ppo=_REACH_PPO),
+    Recipe("shaped-grasp-arm", "'shaped-grasp-pose' with the shoulder's action 0 reaching the synthesised (v2) grasp's "
+                               "arm while the object rests and carrying it along the reference from there; no "
+                               "reference-state starts", env=_GRASP_ARM, ppo=_REACH_PPO),
     Recipe("adroit-shaped", "the Adroit with the levers that need no muscles or demonstrated joints: lifted-phase and "
                             "broad tracking, no effort, the lift curriculum, the grip term, restarts where it held "
                             "the object; shaped-harder's PPO updates", env=_ADROIT, ppo=_HARDER_UPDATES),
