@@ -1,6 +1,6 @@
 """Does a zero action hold the Adroit at its retargeted pre-grasp? Drift per task after N steps.
 
-    PYTHONPATH=src python benchmarks/adroit_hold.py [--tasks all] [--steps 25]
+    python benchmarks/adroit_hold.py [--tasks all] [--steps 25] [--adroit-arm tcdm|stiff]
 
 Prints, per task and summarised, the largest arm-slide drift (mm), the largest hand-joint drift (rad)
 and how far the object moved (mm) after ``--steps`` 20 ms steps of action 0 (``position_action=
@@ -14,6 +14,7 @@ import argparse
 import numpy as np
 
 from myodex.env import EnvConfig, TrackingBatch
+from myodex.physics import AdroitArm, PhysicsConfig
 from myodex.robots import adroit_pregrasps
 from myodex.tasks import resolve_tasks
 
@@ -22,9 +23,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", default="all")
     parser.add_argument("--steps", type=int, default=25)
+    parser.add_argument("--adroit-arm", default="tcdm", choices=AdroitArm.__args__, help="PhysicsConfig.adroit_arm")
     args = parser.parse_args()
     tasks = [t for t in resolve_tasks(args.tasks) if t.name in adroit_pregrasps()]
-    batch = TrackingBatch(tasks, EnvConfig(robot="adroit"), seed=0)
+    batch = TrackingBatch(tasks, EnvConfig(robot="adroit", physics=PhysicsConfig(adroit_arm=args.adroit_arm)), seed=0)
     start = batch.backend.qpos.copy()
     failed = np.zeros(batch.num_envs, dtype=bool)
     for _ in range(args.steps):

@@ -11,7 +11,9 @@ slide targets went past the servos' range, the digits touching the object (conta
 starts and the mean grip term while carrying (1: thumb and two fingers on the object).
 
     python benchmarks/adroit_scripted_grasp.py [--tasks duck-lift,stamp-stamp1,mug-drink3,cup-drink1] \
-        [--squeeze 0.3] [--synthesis v2] [--out FILE]
+        [--squeeze 0.3] [--synthesis v2] [--adroit-arm tcdm|stiff] [--out FILE]
+
+``--adroit-arm stiff`` runs the same script on the stiffer arm servos (``PhysicsConfig.adroit_arm``).
 """
 
 from __future__ import annotations
@@ -25,14 +27,15 @@ from myodex.env import EnvConfig, TrackingBatch
 from myodex.env.grasp_synthesis import DIGITS, SYNTHESIS_VERSIONS, synthesised_grasp
 from myodex.env.kinematics import minimum_jerk, object_following_arm
 from myodex.env.muscle_hold import last_resting_frame, robot_start
+from myodex.physics import AdroitArm, PhysicsConfig
 from myodex.robots import ARM_ROOT_JOINT, ROBOTS
 from myodex.tasks import CONTROL_DT, resolve_tasks
 
 ARM = 6
 
 
-def scripted(task, squeeze: float, synthesis: str) -> dict:
-    config = EnvConfig(robot="adroit", num_threads=1)
+def scripted(task, squeeze: float, synthesis: str, adroit_arm: str = "tcdm") -> dict:
+    config = EnvConfig(robot="adroit", num_threads=1, physics=PhysicsConfig(adroit_arm=adroit_arm))
     batch = TrackingBatch([task], config, seed=0)
     model, dofs = batch.backend.models[0], ROBOTS["adroit"].robot_dofs
     pregrasp = robot_start(task.name, config.physics, config.pregrasp, "adroit")[:dofs]
@@ -74,10 +77,12 @@ def main() -> None:
     parser.add_argument("--tasks", default="duck-lift,stamp-stamp1,mug-drink3,cup-drink1")
     parser.add_argument("--squeeze", type=float, default=0.3)
     parser.add_argument("--synthesis", default="v2", choices=SYNTHESIS_VERSIONS)
+    parser.add_argument("--adroit-arm", default="tcdm", choices=AdroitArm.__args__)
     parser.add_argument("--out", default=None, help="write the JSON record here (default: nowhere)")
     args = parser.parse_args()
-    rows = [scripted(task, args.squeeze, args.synthesis) for task in resolve_tasks(args.tasks)]
-    print(f"Adroit, scripted grasp ({args.synthesis}, squeeze {args.squeeze}) and rigid carry along the reference")
+    rows = [scripted(task, args.squeeze, args.synthesis, args.adroit_arm) for task in resolve_tasks(args.tasks)]
+    print(f"Adroit ({args.adroit_arm} arm), scripted grasp ({args.synthesis}, squeeze {args.squeeze}) and rigid carry "
+          f"along the reference")
     print(f"{'task':16s} {'thumb':>6s} {'fingers (mm)':>26s} {'S':>6s} {'max lift':>9s} {'off table':>9s} {'length':>7s} {'arm lag':>8s} {'past range':>10s}  touching when the carry starts, mean grip while carrying")
     for row in rows:
         fingers = ", ".join(f"{k} {v:.1f}" for k, v in row["fingers_mm"].items())

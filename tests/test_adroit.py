@@ -1,5 +1,6 @@
 """The Adroit hand behind the robot seam: scene, action map, pre-grasps, playback, batching, layout, errors."""
 
+import copy
 import json
 
 import gymnasium as gym
@@ -180,6 +181,8 @@ def test_bad_inputs_raise_clear_errors():
         myodex.make_env("duck-lift", robot="adroit", pregrasp="shipped")
     with pytest.raises(ValueError, match="position_action"):
         EnvConfig(robot="adroit", position_action="absolute")
+    with pytest.raises(ValueError, match="use position_action='pregrasp'"):
+        EnvConfig(robot="adroit", arm_action="grasp", position_action="tcdm")
 
 
 def test_starts_near_a_synthesised_grasp_work_on_the_adroit():
@@ -313,3 +316,60 @@ def test_cli_robot_option(capsys):
     code, _, err = _run(capsys, "play", "duck-lift", "--env", "robot=shadow")
     assert code == 2 and "robot must be one of" in err
     assert ROBOTS["adroit"].action_size == 30
+
+
+def _slide_ramp_lag(physics_config: physics.PhysicsConfig) -> float:
+    """ARTz's target ramped 10 cm/s for 0.5 s in free space (contacts off): how far the slide trails it (m)."""
+    model = physics.load_model("duck", physics_config, "adroit")
+    model = copy.copy(model)
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    joint = model.jnt_qposadr[model.joint("ARTz").id]
+    data.ctrl[:] = np.clip(data.qpos[model.actuator_trnid[:, 0]], *model.actuator_ctrlrange.T)
+    start = data.qpos[joint]
+    for step in range(250):
+        data.ctrl[2] = start + 0.1 * (step + 1) * model.opt.timestep
+        mujoco.mj_step(model, data)
+    return data.ctrl[2] - data.qpos[joint]
+
+
+def test_stiff_adroit_arm_follows_a_moving_target_and_is_adroit_only():
+    stiff = physics.PhysicsConfig(adroit_arm="stiff")
+    model, tcdm = physics.load_model("duck", stiff, "adroit"), physics.load_model("duck", robot="adroit")
+    np.testing.assert_allclose(model.actuator_gainprm[:6, 0], [2800, 2800, 2800, 600, 600, 600])
+    np.testing.assert_allclose(model.actuator_biasprm[:6, 1], -model.actuator_gainprm[:6, 0])
+    np.testing.assert_allclose(model.dof_damping[:3], 117.0)
+    np.testing.assert_allclose(model.actuator_ctrlrange, tcdm.actuator_ctrlrange)  # same action map
+    np.testing.assert_allclose(model.actuator_gainprm[6:], tcdm.actuator_gainprm[6:])  # wrist and fingers as TCDM
+    assert _slide_ramp_lag(physics.PhysicsConfig()) > 0.010  # TCDM's servo trails by ~damping / kp * speed
+    assert _slide_ramp_lag(stiff) < 0.005
+    with pytest.raises(ValueError, match="adroit_arm='stiff' changes the Adroit's arm servos; robot 'myohand'"):
+        physics.load_model("duck", stiff)
+    with pytest.raises(ValueError, match="adroit_arm must be one of"):
+        physics.PhysicsConfig(adroit_arm="soft")
+
+
+def test_grasp_arm_action_on_the_adroit_centres_the_arm_servos_on_the_path():
+    """arm_action="grasp" on position servos: action 0's arm targets follow the path (pre-grasp arm to the
+    synthesised grasp's arm, then carried with the object), the hand's stay at the pre-grasp, and +-1 still
+    reach the servos' range."""
+    from myodex.env.grasp_synthesis import synthesised_grasp
+    from myodex.env.muscle_hold import last_resting_frame
+
+    task = get_task("duck-lift")
+    batch = _batch([task.name], EnvConfig(robot="adroit", arm_action="grasp", grasp_synthesis="v2"))
+    rest, base = last_resting_frame(task), batch._arm_base[0]
+    grasp = synthesised_grasp(task.name, batch.config.physics, batch.config.pregrasp, "adroit", version="v2")[0][:6]
+    pregrasp = batch._init_qpos[0, :6]
+    assert np.abs(grasp - pregrasp).max() > 0.01
+    np.testing.assert_allclose(base[rest], np.clip(grasp, *batch._arm_ctrl_range.T), atol=1e-12)
+    assert np.abs(base[-1] - base[rest]).max() > 0.02  # carried with the lifted duck
+    zero, hand = np.zeros((1, 30)), np.clip(batch._init_qpos[0, 6:30], *batch._ctrl_range[6:].T)
+    for step in (0, rest - 1, task.horizon - 1):
+        batch.step_count[:] = step
+        ctrl = batch.controls(zero)[0]
+        np.testing.assert_allclose(ctrl[:6], base[step + 1], atol=1e-12)
+        np.testing.assert_allclose(ctrl[6:], hand)
+        np.testing.assert_allclose(batch.controls(np.ones((1, 30)))[0], batch._ctrl_range[:, 1])
+        np.testing.assert_allclose(batch.controls(-np.ones((1, 30)))[0], batch._ctrl_range[:, 0])

@@ -690,6 +690,8 @@ def test_shoulder_noise_starts_at_its_own_std_and_survives_resume_and_reset(tmp_
     assert adroit_grasp == dataclasses.replace(
         adroit, grasp_init=0.25, grasp_target="synthesised", grasp_synthesis="v2", grasp_levels=10,
         grasp_schedule="frontier", reward=dataclasses.replace(adroit.reward, grasp_pose_scale=1.0, lift_off_table=True))
+    assert get_recipe("adroit-grasp-arm").env_config() == dataclasses.replace(
+        adroit_grasp, arm_action="grasp", physics=dataclasses.replace(adroit_grasp.physics, adroit_arm="stiff"))
 
 
 def test_training_episodes_log_their_reward_terms_per_task():

@@ -63,6 +63,7 @@ CONTACT_MODELS: dict[str, ContactParams | None] = {
 
 ArmDynamics = Literal["compensated", "myosuite"]
 ObjectCollision = Literal["contact", "myosuite"]
+AdroitArm = Literal["tcdm", "stiff"]
 
 
 @dataclass(frozen=True)
@@ -73,12 +74,13 @@ class PhysicsConfig:
     contact_model: str = "impratio10"  # a key of CONTACT_MODELS
     object_collision: ObjectCollision = "contact"
     max_hull_vertices: int = 0  # >0: cap the convex hulls of the object's collision meshes (MuJoCo maxhullvert)
+    adroit_arm: AdroitArm = "tcdm"  # the Adroit's arm servos: TCDM's, or stiffer ones that follow a moving target
 
     def __post_init__(self):
         if self.max_hull_vertices and self.max_hull_vertices < 4:
             raise ValueError("max_hull_vertices must be 0 (no cap) or at least 4")
         for name, options in (("arm_dynamics", ArmDynamics.__args__), ("contact_model", tuple(CONTACT_MODELS)),
-                              ("object_collision", ObjectCollision.__args__)):
+                              ("object_collision", ObjectCollision.__args__), ("adroit_arm", AdroitArm.__args__)):
             value = getattr(self, name)
             if value not in options:
                 raise ValueError(f"{name} must be one of {list(options)}, got {value!r}")
@@ -100,6 +102,8 @@ def load_model(object_name: str, physics: PhysicsConfig = PhysicsConfig(), robot
         _collide_through_decomposition(spec, object_name)
     if physics.max_hull_vertices:
         _cap_hulls(spec, object_name, physics.max_hull_vertices)
+    if physics.adroit_arm == "stiff":
+        hand.stiffen_arm(spec)
     if CONTACT_MODELS[physics.contact_model] is not None:
         _grip_contacts(spec, object_name, CONTACT_MODELS[physics.contact_model])
     add_contact_sensors(spec, object_name, hand.grip_digits, hand.table_body)

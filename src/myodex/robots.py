@@ -59,6 +59,11 @@ class Robot(abc.ABC):
     def pregrasp(self, task_name: str, config) -> np.ndarray:
         """The task's start qpos (robot and object) under ``config`` (an ``EnvConfig``)."""
 
+    def stiffen_arm(self, spec: mujoco.MjSpec) -> None:
+        """``adroit_arm="stiff"``: only the Adroit has it (the MyoHand's shoulder is fixed under ``arm_dynamics``)."""
+        raise ValueError(f"adroit_arm='stiff' changes the Adroit's arm servos; robot {self.name!r} has none of them "
+                         f"(leave adroit_arm='tcdm', or use robot='adroit')")
+
     def require_myohand(self, what: str) -> None:
         """Muscle-only features (synergies, muscle warm start, demonstrated MyoHand joints) say so."""
         if self.muscles == 0:
@@ -103,6 +108,12 @@ class MyoHand(Robot):
 ADROIT_ARM_RANGES = {"ARTx": (-0.25, 0.25), "ARTy": (-0.2, 0.1), "ARTz": (-0.3, 0.5),
                      "ARRx": (-1.75, 1.75), "ARRy": (-1.75, 1.75), "ARRz": (-2.5, 2.5)}
 ADROIT_ARM_KP = {"ARTx": 175.0, "ARTy": 175.0, "ARTz": 175.0, "ARRx": 150.0, "ARRy": 150.0, "ARRz": 150.0}
+# adroit_arm="stiff": TCDM's slides (175 N/m on the 4.9 kg arm with joint damping 20: damping ratio 0.34) trail a
+# moving target by damping / kp = 0.11 s, which on the MyoDM references (slide targets up to 0.8-3.4 m/s) is
+# 4-20 cm; 16x the stiffness with damping ratio 0.5 cuts a 10 cm/s ramp's lag from 15.6 to 3.1 mm, 4x on the
+# hinges cuts ARRx's from 36 to 7 mrad, and action 0 holds the arm tighter (docs/adroit.md "Arm servos").
+ADROIT_STIFF_ARM_KP = {"ARTx": 2800.0, "ARTy": 2800.0, "ARTz": 2800.0, "ARRx": 600.0, "ARRy": 600.0, "ARRz": 600.0}
+ADROIT_STIFF_SLIDE_DAMPING = 117.0  # N s/m: 2 * 0.5 * sqrt(2800 N/m * 4.91 kg)
 ADROIT_WRIST_KP = 5.0  # WRJ1, WRJ0 (gymnasium: 10)
 ADROIT_FINGER_KP = 1.0  # every finger and thumb joint (as gymnasium)
 ADROIT_THJ4_RANGE = (-1.0, 1.0)  # TCDM's ctrlrange for the thumb base (gymnasium leaves the default -1 1)
@@ -138,6 +149,13 @@ class Adroit(Robot):
         objects = mujoco.MjSpec.from_string(assets.object_model_xml(object_name))
         spec.worldbody.add_frame().attach_body(objects.body(object_name), "", "")
         return spec
+
+    def stiffen_arm(self, spec: mujoco.MjSpec) -> None:
+        for actuator in spec.actuators:
+            if actuator.target in ADROIT_STIFF_ARM_KP:
+                actuator.set_to_position(kp=ADROIT_STIFF_ARM_KP[actuator.target])
+        for joint in ("ARTx", "ARTy", "ARTz"):
+            spec.joint(joint).damping = ADROIT_STIFF_SLIDE_DAMPING
 
     def pregrasp(self, task_name: str, config) -> np.ndarray:
         if config.pregrasp != "repaired":

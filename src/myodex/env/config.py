@@ -86,7 +86,8 @@ class EnvConfig:
     # to the next step (clipped to the servos' range), so action 0 moves the arm where a held object must go.
     # "grasp": from the pre-grasp arm to the synthesised grasp's arm (grasp_synthesis, minimum jerk) over the frames
     # where the reference object rests, then carrying that grasp along the reference motion as "object" does: the
-    # stamp policy lifts from near-grasp starts only where their arm sits (benchmarks/start_arm_swap.py).
+    # stamp policy lifts from near-grasp starts only where their arm sits (benchmarks/start_arm_swap.py). Any robot:
+    # on the Adroit the path is the centre of its arm servos' piecewise-linear action map (position_action="pregrasp").
     arm_action: Literal["pregrasp", "object", "grasp"] = "pregrasp"
     observe_activations: bool = False  # append the 39 muscle activations to the observation (myosuite does)
     reset: Literal["pregrasp", "approach"] = "pregrasp"  # approach: planned free-space reach first
@@ -206,7 +207,7 @@ class EnvConfig:
         robot = ROBOTS[self.robot]
         myohand_only = {
             "muscle_action": self.muscle_action != "sigmoid", "observe_activations": self.observe_activations,
-            "arm_action_scale": self.arm_action_scale != 1.0, "arm_action other than 'pregrasp'": self.arm_action != "pregrasp",
+            "arm_action_scale": self.arm_action_scale != 1.0,
             "reset='approach'": self.reset == "approach",
             "reference_init (demonstrated MyoHand joints)": self.reference_init > 0,
             "grasp_init toward the demonstrated grasp (MyoHand joints; grasp_target='synthesised' works on any robot)":
@@ -217,3 +218,7 @@ class EnvConfig:
         for what, used in myohand_only.items():
             if used:
                 robot.require_myohand(what)
+        if self.arm_action != "pregrasp" and self.position_action == "tcdm":
+            raise ValueError(f"arm_action={self.arm_action!r} moves the arm's action-0 targets, which "
+                             "position_action='tcdm' (absolute targets, 0 = the range's centre) does not have; "
+                             "use position_action='pregrasp'")

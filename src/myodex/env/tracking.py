@@ -379,15 +379,19 @@ class TrackingBatch:
         if self.config.position_action == "tcdm":
             return (low + high) / 2 + actions * (high - low) / 2
         centre = np.clip(self._init_qpos[:, self._actuated_qpos], low, high)
+        if self.config.arm_action != "pregrasp":
+            centre[:, :NUM_ARM] = self._arm_action_base()
         return np.where(actions >= 0, centre + actions * (high - centre), centre + actions * (centre - low))
+
+    def _arm_action_base(self) -> np.ndarray:
+        """The arm targets at action 0 for the coming step: the pre-grasp arm, or ``arm_action``'s path."""
+        if self.config.arm_action == "pregrasp":
+            return self._init_qpos[:, :NUM_ARM]
+        return self._arm_base[self.task_index, np.minimum(self.step_count + 1, self._arm_base.shape[1] - 1)]
 
     def _muscle_controls(self, actions: np.ndarray) -> np.ndarray:
         ctrl = np.empty_like(actions)
-        if self.config.arm_action != "pregrasp":
-            base = self._arm_base[self.task_index, np.minimum(self.step_count + 1, self._arm_base.shape[1] - 1)]
-        else:
-            base = self._init_qpos[:, :NUM_ARM]
-        arm_target = base + actions[:, :NUM_ARM] * self.config.arm_action_scale * self._arm_half_range
+        arm_target = self._arm_action_base() + actions[:, :NUM_ARM] * self.config.arm_action_scale * self._arm_half_range
         ctrl[:, :NUM_ARM] = np.clip(arm_target, self._arm_ctrl_range[:, 0], self._arm_ctrl_range[:, 1])
         muscle = actions[:, NUM_ARM:]
         if self.config.muscle_action == "sigmoid":  # myosuite's map: 1 / (1 + exp(-5 (a - 0.5)))

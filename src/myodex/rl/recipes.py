@@ -144,6 +144,10 @@ _ADROIT = ("robot=adroit", "lifted_tracking_scale=1.0", "coarse_tracking_scale=1
 # both on the Adroit) under the reverse curriculum, the pose term toward that grasp, the lift bonus only off the table.
 _ADROIT_GRASP = _ADROIT + ("grasp_init=0.25", "grasp_target=synthesised", "grasp_synthesis=v2", "grasp_levels=10",
                            "grasp_schedule=frontier", "grasp_pose_scale=1.0", "lift_off_table=true")
+# And the arm the MyoHand recipe shaped-grasp-arm gives: TCDM's arm servos trail the references' motion by 4-20 cm
+# (a scripted carry never lifts), the stiff ones by 2-8.5 cm (the same script carries the mug 55.6 cm up); action 0
+# then reaches the grasp's arm while the object rests and carries it along the reference (docs/adroit.md).
+_ADROIT_GRASP_ARM = _ADROIT_GRASP + ("adroit_arm=stiff", "arm_action=grasp")
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("paper", "the paper's PPO and reward (TCDM where it is silent) on myodex's physics defaults"),
@@ -216,6 +220,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("adroit-grasp", "'adroit-shaped' with starts on the way to a synthesised grasp (v2) under the reverse "
                            "curriculum, the pose term toward that grasp and the lift bonus only off the table",
            env=_ADROIT_GRASP, ppo=_HARDER_UPDATES),
+    Recipe("adroit-grasp-arm", "'adroit-grasp' on the stiff arm servos (adroit_arm=stiff), with action 0's arm reaching "
+                               "the synthesised grasp's arm while the object rests and carrying it along the reference",
+           env=_ADROIT_GRASP_ARM, ppo=_HARDER_UPDATES),
     Recipe("shaped-follow", "'shaped-harder' with the shoulder's action 0 carrying the hand along the reference "
                             "object motion (arm_action=object) instead of holding the pre-grasp; no reference-state init",
            env=_FOLLOW, ppo=_HARDER_UPDATES),
