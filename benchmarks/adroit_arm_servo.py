@@ -12,42 +12,23 @@ from __future__ import annotations
 
 import argparse
 
-import mujoco
 import numpy as np
 
-from myodex.bench import write_record
+from myodex.bench import servo_response, write_record
 from myodex.physics import AdroitArm, PhysicsConfig, load_model
 from myodex.tasks import CONTROL_DT
 
 DURATION = 1.5  # s
 
 
-def response(model: mujoco.MjModel, joint: str, amplitude: float, ramp: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Control-step times and target-minus-position errors for one joint's step or ramp."""
-    model = model.__copy__()
-    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    actuator = int(np.flatnonzero(model.actuator_trnid[:, 0] == model.joint(joint).id)[0])
-    address = model.jnt_qposadr[model.joint(joint).id]
-    data.ctrl[:] = np.clip(data.qpos[model.jnt_qposadr[model.actuator_trnid[:, 0]]], *model.actuator_ctrlrange.T)
-    start, substeps = data.qpos[address], round(CONTROL_DT / model.opt.timestep)
-    times, errors = [], []
-    for k in range(round(DURATION / CONTROL_DT)):
-        t = (k + 1) * CONTROL_DT
-        data.ctrl[actuator] = start + amplitude * (min(t, 1.0) if ramp else 1.0)
-        for _ in range(substeps):
-            mujoco.mj_step(model, data)
-        times.append(data.time)
-        errors.append(data.ctrl[actuator] - data.qpos[address])
-    return np.array(times), np.array(errors)
-
-
 def measure(arm: str, joint: str, amplitude: float) -> dict:
     model = load_model("duck", PhysicsConfig(adroit_arm=arm), "adroit")
-    t, step = response(model, joint, amplitude, ramp=False)
-    _, ramp = response(model, joint, amplitude, ramp=True)
-    at = lambda e, s: float(e[np.argmin(np.abs(t - s))])  # noqa: E731
+    t, step = servo_response(model, joint, amplitude, ramp=False, duration=DURATION, control_dt=CONTROL_DT)
+    _, ramp = servo_response(model, joint, amplitude, ramp=True, duration=DURATION, control_dt=CONTROL_DT)
+
+    def at(errors: np.ndarray, time: float) -> float:
+        return float(errors[np.argmin(np.abs(t - time))])
+
     outside = np.flatnonzero(np.abs(step) > 0.05 * abs(amplitude))
     return {"arm": arm, "joint": joint, "step_error_0.2s": at(step, 0.2),
             "overshoot": float(max(0.0, (-np.sign(amplitude) * step).max())),  # past the target

@@ -23,7 +23,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", default="all")
     parser.add_argument("--steps", type=int, default=25)
-    parser.add_argument("--adroit-arm", default="tcdm", choices=AdroitArm.__args__, help="PhysicsConfig.adroit_arm")
+    parser.add_argument("--adroit-arm", default=PhysicsConfig().adroit_arm, choices=AdroitArm.__args__, help="PhysicsConfig.adroit_arm")
     args = parser.parse_args()
     tasks = [t for t in resolve_tasks(args.tasks) if t.name in adroit_pregrasps()]
     batch = TrackingBatch(tasks, EnvConfig(robot="adroit", physics=PhysicsConfig(adroit_arm=args.adroit_arm)), seed=0)

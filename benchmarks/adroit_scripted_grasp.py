@@ -7,8 +7,9 @@ the fingers press on the object), along a minimum-jerk path; then the hand targe
 targets carry the grasp rigidly along the reference object motion (``kinematics.object_following_arm``).
 Prints per task: the grasp's digit distances, S, highest lift, steps off the table, episode length, and
 while carrying: the largest lag of the arm slides behind their (clipped) targets, how far the wanted
-slide targets went past the servos' range, the digits touching the object (contact sensors) when the carry
-starts and the mean grip term while carrying (1: thumb and two fingers on the object).
+slide targets went past the servos' range, the fastest wanted slide target (m/s), the digits touching
+the object (contact sensors) when the carry starts and the mean grip term while carrying (1: thumb and
+two fingers on the object).
 
     python benchmarks/adroit_scripted_grasp.py [--tasks duck-lift,stamp-stamp1,mug-drink3,cup-drink1] \
         [--squeeze 0.3] [--synthesis v2] [--adroit-arm tcdm|stiff] [--out FILE]
@@ -34,8 +35,8 @@ from myodex.tasks import CONTROL_DT, resolve_tasks
 ARM = 6
 
 
-def scripted(task, squeeze: float, synthesis: str, adroit_arm: str = "tcdm") -> dict:
-    config = EnvConfig(robot="adroit", num_threads=1, physics=PhysicsConfig(adroit_arm=adroit_arm))
+def scripted(task, squeeze: float, synthesis: str, physics: PhysicsConfig) -> dict:
+    config = EnvConfig(robot="adroit", num_threads=1, physics=physics)
     batch = TrackingBatch([task], config, seed=0)
     model, dofs = batch.backend.models[0], ROBOTS["adroit"].robot_dofs
     pregrasp = robot_start(task.name, config.physics, config.pregrasp, "adroit")[:dofs]
@@ -46,6 +47,7 @@ def scripted(task, squeeze: float, synthesis: str, adroit_arm: str = "tcdm") -> 
     pos, quat = task.reference.object_pose_at(np.arange(task.horizon + 1) * CONTROL_DT)
     arm = object_following_arm(model, model.joint(ARM_ROOT_JOINT).id, grasp[:ARM], pos[leave:] + batch._object_rest,
                                quat[leave:])
+    speed = float(np.abs(np.diff(arm[:, :3], axis=0)).max() / CONTROL_DT)  # the fastest wanted slide target
     low, high = batch._ctrl_range.T
     lag = beyond = 0.0
     grip, at_carry = [], None  # the grip term while carrying; which digits touch when the carry starts
@@ -67,7 +69,7 @@ def scripted(task, squeeze: float, synthesis: str, adroit_arm: str = "tcdm") -> 
             break
     metrics = batch.episode_metrics(0)
     return {"task": task.name, "thumb_mm": parts["thumb_mm"], "fingers_mm": parts["fingers_mm"],
-            "thumb_finger_cosine": parts["thumb_finger_cosine"], "arm_lag_m": lag, "beyond_range_m": beyond,
+            "thumb_finger_cosine": parts["thumb_finger_cosine"], "arm_lag_m": lag, "slide_target_speed_m_s": speed, "beyond_range_m": beyond,
             "touching_at_carry": at_carry, "carry_grip": float(np.mean(grip)) if grip else 0.0,
             **{k: metrics[k] for k in ("success", "max_lift", "steps_off_table", "episode_length")}}
 
@@ -77,17 +79,18 @@ def main() -> None:
     parser.add_argument("--tasks", default="duck-lift,stamp-stamp1,mug-drink3,cup-drink1")
     parser.add_argument("--squeeze", type=float, default=0.3)
     parser.add_argument("--synthesis", default="v2", choices=SYNTHESIS_VERSIONS)
-    parser.add_argument("--adroit-arm", default="tcdm", choices=AdroitArm.__args__)
+    parser.add_argument("--adroit-arm", default=PhysicsConfig().adroit_arm, choices=AdroitArm.__args__)
     parser.add_argument("--out", default=None, help="write the JSON record here (default: nowhere)")
     args = parser.parse_args()
-    rows = [scripted(task, args.squeeze, args.synthesis, args.adroit_arm) for task in resolve_tasks(args.tasks)]
+    physics = PhysicsConfig(adroit_arm=args.adroit_arm)
+    rows = [scripted(task, args.squeeze, args.synthesis, physics) for task in resolve_tasks(args.tasks)]
     print(f"Adroit ({args.adroit_arm} arm), scripted grasp ({args.synthesis}, squeeze {args.squeeze}) and rigid carry "
           f"along the reference")
-    print(f"{'task':16s} {'thumb':>6s} {'fingers (mm)':>26s} {'S':>6s} {'max lift':>9s} {'off table':>9s} {'length':>7s} {'arm lag':>8s} {'past range':>10s}  touching when the carry starts, mean grip while carrying")
+    print(f"{'task':16s} {'thumb':>6s} {'fingers (mm)':>26s} {'S':>6s} {'max lift':>9s} {'off table':>9s} {'length':>7s} {'arm lag':>8s} {'past range':>10s} {'target speed':>12s}  touching when the carry starts, mean grip while carrying")
     for row in rows:
         fingers = ", ".join(f"{k} {v:.1f}" for k, v in row["fingers_mm"].items())
         print(f"{row['task']:16s} {row['thumb_mm']:6.1f} {fingers:>26s} {row['success']:6.3f} {100 * row['max_lift']:7.1f}cm "
-              f"{row['steps_off_table']:9d} {row['episode_length']:7d} {100 * row['arm_lag_m']:6.1f}cm {100 * row['beyond_range_m']:8.1f}cm  "
+              f"{row['steps_off_table']:9d} {row['episode_length']:7d} {100 * row['arm_lag_m']:6.1f}cm {100 * row['beyond_range_m']:8.1f}cm {row['slide_target_speed_m_s']:8.2f}m/s  "
               f"{','.join(row['touching_at_carry'] or ['none'])}, {row['carry_grip']:.2f}")
     write_record(args.out, {"settings": vars(args), "rows": rows})
 

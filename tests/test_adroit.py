@@ -1,6 +1,5 @@
 """The Adroit hand behind the robot seam: scene, action map, pre-grasps, playback, batching, layout, errors."""
 
-import copy
 import json
 
 import gymnasium as gym
@@ -11,12 +10,13 @@ import pytest
 import myodex
 from envcheck import assert_batched_equals_single
 from myodex import physics
+from myodex.bench import servo_response
 from myodex.cli import main
 from myodex.env import EnvConfig, TrackingBatch
 from myodex.env.retarget import max_penetration, retarget
 from myodex.env.muscle_hold import repaired_pregrasp
 from myodex.robots import ROBOTS, adroit_pregrasps
-from myodex.tasks import ADROIT14, MYODEX14, TCDM26, TCDM40, all_tasks, get_task, task_sets
+from myodex.tasks import ADROIT14, CONTROL_DT, MYODEX14, TCDM26, TCDM40, all_tasks, get_task, task_sets
 
 ADROIT = EnvConfig(robot="adroit")
 TASKS = ["duck-lift", "airplane-fly1", "mug-drink3", "banana-pass1"]
@@ -321,17 +321,8 @@ def test_cli_robot_option(capsys):
 def _slide_ramp_lag(physics_config: physics.PhysicsConfig) -> float:
     """ARTz's target ramped 10 cm/s for 0.5 s in free space (contacts off): how far the slide trails it (m)."""
     model = physics.load_model("duck", physics_config, "adroit")
-    model = copy.copy(model)
-    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    joint = model.jnt_qposadr[model.joint("ARTz").id]
-    data.ctrl[:] = np.clip(data.qpos[model.actuator_trnid[:, 0]], *model.actuator_ctrlrange.T)
-    start = data.qpos[joint]
-    for step in range(250):
-        data.ctrl[2] = start + 0.1 * (step + 1) * model.opt.timestep
-        mujoco.mj_step(model, data)
-    return data.ctrl[2] - data.qpos[joint]
+    _, errors = servo_response(model, "ARTz", 0.1, ramp=True, duration=0.5, control_dt=CONTROL_DT)
+    return errors[-1]
 
 
 def test_stiff_adroit_arm_follows_a_moving_target_and_is_adroit_only():

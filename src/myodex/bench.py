@@ -82,6 +82,33 @@ def write_record(out: str | None, record) -> None:
         print(f"wrote {out}")
 
 
+def servo_response(model, joint: str, amplitude: float, ramp: bool, duration: float,
+                   control_dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """One position servo's step (``ramp=False``) or ramp (``amplitude`` per second) in free space, contacts off,
+    every other servo holding its start; the target updated once per ``control_dt``. Returns the control-step
+    times and the target-minus-position errors (``benchmarks/adroit_arm_servo.py``, the Adroit arm tests)."""
+    import mujoco
+
+    model = model.__copy__()
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    joint_id = model.joint(joint).id
+    actuator = int(np.flatnonzero(model.actuator_trnid[:, 0] == joint_id)[0])
+    address = model.jnt_qposadr[joint_id]
+    data.ctrl[:] = np.clip(data.qpos[model.jnt_qposadr[model.actuator_trnid[:, 0]]], *model.actuator_ctrlrange.T)
+    start, substeps = data.qpos[address], round(control_dt / model.opt.timestep)
+    times, errors = [], []
+    for k in range(round(duration / control_dt)):
+        t = (k + 1) * control_dt
+        data.ctrl[actuator] = start + amplitude * (t if ramp else 1.0)
+        for _ in range(substeps):
+            mujoco.mj_step(model, data)
+        times.append(data.time)
+        errors.append(data.ctrl[actuator] - data.qpos[address])
+    return np.array(times), np.array(errors)
+
+
 def forearm_position(batch) -> np.ndarray:
     """(N, 3) where the shoulder puts the forearm: the pronation-axis anchor, fixed in the ulna."""
     import mujoco

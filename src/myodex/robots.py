@@ -111,7 +111,8 @@ ADROIT_ARM_KP = {"ARTx": 175.0, "ARTy": 175.0, "ARTz": 175.0, "ARRx": 150.0, "AR
 # adroit_arm="stiff": TCDM's slides (175 N/m on the 4.9 kg arm with joint damping 20: damping ratio 0.34) trail a
 # moving target by damping / kp = 0.11 s, which on the MyoDM references (slide targets up to 0.8-3.4 m/s) is
 # 4-20 cm; 16x the stiffness with damping ratio 0.5 cuts a 10 cm/s ramp's lag from 15.6 to 3.1 mm, 4x on the
-# hinges cuts ARRx's from 36 to 7 mrad, and action 0 holds the arm tighter (docs/adroit.md "Arm servos").
+# hinges cuts ARRx's on 0.1 rad/s from 12.8 to 2.3 mrad, and action 0 holds the arm tighter (docs/adroit.md
+# "Arm servos"; benchmarks/adroit_arm_servo.py, adroit_scripted_grasp.py).
 ADROIT_STIFF_ARM_KP = {"ARTx": 2800.0, "ARTy": 2800.0, "ARTz": 2800.0, "ARRx": 600.0, "ARRy": 600.0, "ARRz": 600.0}
 ADROIT_STIFF_SLIDE_DAMPING = 117.0  # N s/m: 2 * 0.5 * sqrt(2800 N/m * 4.91 kg)
 ADROIT_WRIST_KP = 5.0  # WRJ1, WRJ0 (gymnasium: 10)
