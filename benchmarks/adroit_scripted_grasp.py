@@ -12,15 +12,19 @@ the object (contact sensors) when the carry starts and the mean grip term while 
 two fingers on the object).
 
     python benchmarks/adroit_scripted_grasp.py [--tasks duck-lift,stamp-stamp1,mug-drink3,cup-drink1] \
-        [--squeeze 0.3] [--synthesis v2] [--adroit-arm tcdm|stiff] [--out FILE]
+        [--squeeze 0.3] [--synthesis v2] [--adroit-arm tcdm|stiff] [--trace TASK] [--out FILE]
 
 ``--adroit-arm stiff`` runs the same script on the stiffer arm servos (``PhysicsConfig.adroit_arm``).
+``--trace TASK`` also prints that task's script step by step: the object's height above its rest, the palm's
+distance from the object, the digits touching it, the hand's total normal force on it and the largest
+hand servo torque, to see where a grasp is lost.
 """
 
 from __future__ import annotations
 
 import argparse
 
+import mujoco
 import numpy as np
 
 from myodex.bench import write_record
@@ -35,7 +39,34 @@ from myodex.tasks import CONTROL_DT, resolve_tasks
 ARM = 6
 
 
-def scripted(task, squeeze: float, synthesis: str, physics: PhysicsConfig) -> dict:
+def rebuild(batch: TrackingBatch, ctrl: np.ndarray, data: mujoco.MjData) -> int:
+    """The first environment's state in ``data`` (the rollout backend keeps no MjData); returns the object's body id."""
+    model = batch.backend.models[0]
+    mujoco.mj_setState(model, data, batch.backend.state[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    data.ctrl[:] = ctrl
+    mujoco.mj_forward(model, data)
+    return model.body(batch.env_tasks[0].object).id
+
+
+def trace_line(batch: TrackingBatch, step: int, ctrl: np.ndarray, data: mujoco.MjData, start_height: float) -> str:
+    """One step of ``--trace``."""
+    model, obj = batch.backend.models[0], rebuild(batch, ctrl, data)
+    hand = model.body_rootid[model.body(ROBOTS["adroit"].wrist_body).id]
+    force, normal = np.zeros(6), 0.0
+    for i in range(data.ncon):  # the hand's contacts with the object
+        contact = data.contact[i]
+        bodies = {int(model.geom_bodyid[contact.geom1]), int(model.geom_bodyid[contact.geom2])}
+        if obj in bodies and any(model.body_rootid[b] == hand for b in bodies):
+            mujoco.mj_contactForce(model, data, i, force)
+            normal += force[0]
+    touching = batch.backend.sensordata[0, batch._grip_columns] > 0
+    palm = np.linalg.norm(data.body(ROBOTS["adroit"].wrist_body).xpos - data.xpos[obj])
+    return (f"{step:4d} {1000 * (data.xpos[obj][2] - start_height):8.1f} {1000 * palm:8.1f}  "
+            f"{','.join(d for d, on in zip(DIGITS, touching) if on) or '-':30s} {normal:8.2f} "
+            f"{np.abs(data.actuator_force[ARM:]).max():8.3f}")
+
+
+def scripted(task, squeeze: float, synthesis: str, physics: PhysicsConfig, trace: bool = False) -> dict:
     config = EnvConfig(robot="adroit", num_threads=1, physics=physics)
     batch = TrackingBatch([task], config, seed=0)
     model, dofs = batch.backend.models[0], ROBOTS["adroit"].robot_dofs
@@ -51,6 +82,11 @@ def scripted(task, squeeze: float, synthesis: str, physics: PhysicsConfig) -> di
     low, high = batch._ctrl_range.T
     lag = beyond = 0.0
     grip, at_carry = [], None  # the grip term while carrying; which digits touch when the carry starts
+    if trace:
+        data = mujoco.MjData(model)
+        start_height = data.xpos[rebuild(batch, np.zeros(model.nu), data)][2]
+        print(f"{task.name}: the script step by step (the carry starts after step {leave})")
+        print(f"{'step':>4s} {'lift mm':>8s} {'palm mm':>8s}  {'digits touching':30s} {'normal N':>8s} {'servo Nm':>8s}")
     for step in range(task.horizon):
         phase = min(1.0, (step + 1) / leave)
         wanted = pregrasp + minimum_jerk(phase) * (target - pregrasp)
@@ -58,6 +94,8 @@ def scripted(task, squeeze: float, synthesis: str, physics: PhysicsConfig) -> di
             wanted[:ARM] = arm[step + 1 - leave]
         ctrl = np.clip(wanted[batch._actuated_qpos], low, high)
         result = batch.step_controls(ctrl[None])
+        if trace:
+            print(trace_line(batch, step + 1, ctrl, data, start_height))
         if step + 1 > leave:  # the slides behind their targets, and the targets past the servos' range
             lag = max(lag, float(np.abs(batch.backend.qpos[0, :3] - ctrl[:3]).max()))
             beyond = max(beyond, float(np.abs(wanted[:3] - ctrl[:3]).max()))
@@ -80,10 +118,12 @@ def main() -> None:
     parser.add_argument("--squeeze", type=float, default=0.3)
     parser.add_argument("--synthesis", default="v2", choices=SYNTHESIS_VERSIONS)
     parser.add_argument("--adroit-arm", default=PhysicsConfig().adroit_arm, choices=AdroitArm.__args__)
+    parser.add_argument("--trace", default=None, metavar="TASK", help="also print this task's script step by step")
     parser.add_argument("--out", default=None, help="write the JSON record here (default: nowhere)")
     args = parser.parse_args()
     physics = PhysicsConfig(adroit_arm=args.adroit_arm)
-    rows = [scripted(task, args.squeeze, args.synthesis, physics) for task in resolve_tasks(args.tasks)]
+    rows = [scripted(task, args.squeeze, args.synthesis, physics, trace=task.name == args.trace)
+            for task in resolve_tasks(args.tasks)]
     print(f"Adroit ({args.adroit_arm} arm), scripted grasp ({args.synthesis}, squeeze {args.squeeze}) and rigid carry "
           f"along the reference")
     print(f"{'task':16s} {'thumb':>6s} {'fingers (mm)':>26s} {'S':>6s} {'max lift':>9s} {'off table':>9s} {'length':>7s} {'arm lag':>8s} {'past range':>10s} {'target speed':>12s}  touching when the carry starts, mean grip while carrying")
