@@ -47,6 +47,26 @@ def test_checkpoint_spec_finetunes_from_each_kept_checkpoint():
     assert sources == [f"prior-myodex14-long/checkpoints/iter_{i}.zip" for i in (125, 25, 375, 75)]
 
 
+def test_a_spec_trains_with_the_recipe_its_root_was_started_with(tmp_path, capsys):
+    """--recipe sets every train run's recipe; the root's manifest keeps it, so a later command without
+    --recipe plans the same runs (a root from before the option was planned with 'paper')."""
+    from myodex.cli import main
+    from myodex.experiments.runner import read_plan, write_manifest
+    from myodex.rl.recipes import DEFAULT_RECIPE
+
+    plan = plan_experiment("transfer", scale=0.01, tasks="mouse-lift", recipe="shaped")
+    trained = [r.job.config for r in plan.runs if r.job.kind == "train"]
+    assert trained and {c.recipe for c in trained} == {"shaped"} and all(c.env.reference_init == 0.5 for c in trained)
+    assert plan_experiment("transfer", scale=0.01, tasks="mouse-lift").recipe == DEFAULT_RECIPE
+    root = tmp_path / "transfer"
+    write_manifest(root, plan)
+    assert read_plan(root).recipe == "shaped"
+    assert main(["experiment", "status", "transfer", "--run-root", str(root)]) == 0
+    assert "recipe shaped," in capsys.readouterr().out
+    with pytest.raises(ValueError, match="unknown recipe 'shapd'.*myodex recipes"):
+        plan_experiment("transfer", recipe="shapd")
+
+
 def test_unknown_spec_suggests_names():
     with pytest.raises(UnknownTaskError, match="transfer"):
         plan_experiment("transfr")

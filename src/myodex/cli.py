@@ -251,16 +251,17 @@ def _experiment_plan(args: argparse.Namespace):
     from myodex.experiments.specs import plan_experiment
 
     root = Path(args.run_root or f"runs/{args.spec}")
-    scale, tasks = args.scale, args.tasks
-    if scale is None or tasks is None:  # the values this root was started with, else the defaults
+    scale, tasks, recipe = args.scale, args.tasks, args.recipe
+    if scale is None or tasks is None or recipe is None:  # the values this root was started with, else the defaults
         try:
             manifest = read_manifest(root)
             if manifest["spec"] == args.spec:
                 scale = manifest["scale"] if scale is None else scale
                 tasks = ",".join(manifest["tasks"]) if tasks is None else tasks
+                recipe = manifest.get("recipe", "paper") if recipe is None else recipe  # older roots: 'paper'
         except FileNotFoundError:
             pass
-    return root, plan_experiment(args.spec, scale, tasks)
+    return root, plan_experiment(args.spec, scale, tasks, recipe)
 
 
 def _cmd_experiment_run(args: argparse.Namespace) -> int:
@@ -281,7 +282,7 @@ def _cmd_experiment_status(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(states, indent=1))
         return 0
-    print(f"{plan.spec} at scale {plan.scale:g} in {root}")
+    print(f"{plan.spec} at scale {plan.scale:g}, recipe {plan.recipe}, in {root}")
     for run in plan.runs:
         print(f"  {states[run.name]:8s} {run.name}")
     print("  " + ", ".join(f"{s}: {sum(v == s for v in states.values())}" for s in ("done", "running", "failed", "pending")))
@@ -501,6 +502,8 @@ def build_parser() -> argparse.ArgumentParser:
         command.add_argument("--run-root", help="directory of the spec's runs (default: runs/SPEC)")
         command.add_argument("--scale", type=float, help="fraction of the paper's budget (default: the root's, else 0.01; smoke: 1)")
         command.add_argument("--tasks", help="replace the spec's task list (task, set or comma list)")
+        command.add_argument("--recipe", help="training recipe of its experts and priors (default: the root's, else "
+                                              "the default recipe; paper-myosuite: the paper's exact setup)")
         if name == "run":
             command.add_argument("--workers", type=int, default=1, help="runs at once (each gets cores / workers threads)")
             command.add_argument("--ray-address", help="run on Ray: a cluster address, or 'local' to start Ray here")

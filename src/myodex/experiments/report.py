@@ -220,7 +220,7 @@ def write_report(root: str | Path, out: str | Path) -> Path:
     states = plan_status(root, plan)
     missing = [name for name, state in states.items() if state != "done"]
     lines = [f"# {SPECS[plan.spec].title}", "",
-             f"Run root `{root}`; scale {plan.scale:g} of the paper's budget: {plan.budget['pretrain_iterations']} "
+             f"Run root `{root}`; recipe `{plan.recipe}`; scale {plan.scale:g} of the paper's budget: {plan.budget['pretrain_iterations']} "
              f"pre-training and {plan.budget['finetune_iterations']} fine-tuning iterations of "
              f"{plan.budget['samples_per_iteration']} samples, {plan.budget['samples_per_expert']:,} samples per expert "
              f"for the student. "

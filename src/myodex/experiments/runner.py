@@ -54,7 +54,7 @@ def write_manifest(root: Path, plan: Plan) -> None:
     """The whole plan (every run's typed job, the comparisons and evaluations), so the report reads
     what was run instead of planning it again."""
     root.mkdir(parents=True, exist_ok=True)
-    data = {"spec": plan.spec, "scale": plan.scale, "tasks": plan.tasks, "budget": plan.budget,
+    data = {"spec": plan.spec, "scale": plan.scale, "tasks": plan.tasks, "recipe": plan.recipe, "budget": plan.budget,
             "runs": [{"name": r.name, "deps": list(r.deps), **job_to_dict(r.job)} for r in plan.runs],
             "comparisons": [asdict(c) for c in plan.comparisons], "evaluations": [asdict(e) for e in plan.evaluations]}
     write_atomic(root / MANIFEST, json.dumps(data, indent=1).encode())
@@ -76,7 +76,9 @@ def read_plan(root: Path) -> Plan:
     runs = [Run(r["name"], job_from_dict(r), tuple(r["deps"])) for r in data["runs"]]
     comparisons = [Comparison(**c) for c in data.get("comparisons", [])]
     evaluations = [Evaluation(**e) for e in data.get("evaluations", [])]
-    return Plan(data["spec"], data["scale"], data["tasks"], runs, comparisons, evaluations, data["budget"])
+    # roots from before the recipe option were planned with 'paper', the default then
+    return Plan(data["spec"], data["scale"], data["tasks"], runs, comparisons, evaluations, data["budget"],
+                data.get("recipe", "paper"))
 
 
 def execute(root: Path, run: Run, threads: int) -> int:

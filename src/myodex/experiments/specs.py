@@ -71,6 +71,7 @@ class Plan:
     comparisons: list[Comparison] = field(default_factory=list)
     evaluations: list[Evaluation] = field(default_factory=list)
     budget: dict[str, int] = field(default_factory=dict)
+    recipe: str = DEFAULT_RECIPE  # the training recipe of every train run (fine-tunings keep their prior's)
 
     def add(self, run: Run) -> str:
         if run.name not in {r.name for r in self.runs}:
@@ -87,7 +88,7 @@ class _Builder:
         self.eval_every = max(1, finetune // 25)
 
     def _train(self, tasks: str, iterations: int, every: int, checkpoint_at: tuple[int, ...] = ()) -> TrainJob:
-        return TrainJob(get_recipe(DEFAULT_RECIPE).train_config(
+        return TrainJob(get_recipe(self.plan.recipe).train_config(
             tasks, iterations=iterations, ppo=self.spec.ppo, eval_every=every, checkpoint_every=every,
             checkpoint_at=checkpoint_at, **self.spec.run_options))
 
@@ -223,9 +224,11 @@ def _diversity_heldout() -> list[str]:
     return [t for t in sets["paper57"] if t not in used]
 
 
-def plan_experiment(spec_name: str, scale: float | None = None, tasks: str | None = None) -> Plan:
+def plan_experiment(spec_name: str, scale: float | None = None, tasks: str | None = None,
+                    recipe: str | None = None) -> Plan:
     """Expand a spec at ``scale`` x the paper's budget (default: the spec's, 0.01 for the paper's
-    experiments); ``tasks`` replaces its default task list."""
+    experiments); ``tasks`` replaces its default task list; ``recipe`` trains its experts, priors and students'
+    teachers (default ``DEFAULT_RECIPE``; ``paper-myosuite`` is the paper's exact setup)."""
     if spec_name not in SPECS:
         import difflib
 
@@ -243,10 +246,10 @@ def plan_experiment(spec_name: str, scale: float | None = None, tasks: str | Non
     else:
         names = [t.name for t in resolve_tasks(spec.default_tasks)]
     effective = scale * spec.base_scale
-    plan = Plan(spec_name, scale, names)
+    plan = Plan(spec_name, scale, names, recipe=get_recipe(recipe or DEFAULT_RECIPE).name)
     builder = _Builder(plan, spec, _scaled(PAPER_PRETRAIN, effective), _scaled(PAPER_FINETUNE, effective),
                        max(1_000, round(PAPER_SAMPLES_PER_EXPERT * effective)))
-    spi = get_recipe(DEFAULT_RECIPE).train_config("mouse-lift", 1, ppo=spec.ppo).ppo.samples_per_iteration
+    spi = get_recipe(plan.recipe).train_config("mouse-lift", 1, ppo=spec.ppo).ppo.samples_per_iteration
     plan.budget = {"pretrain_iterations": builder.pretrain, "finetune_iterations": builder.finetune,
                    "samples_per_expert": builder.samples, "samples_per_iteration": spi}
     spec.build(builder, names)
