@@ -323,7 +323,8 @@ def test_finetune_starts_from_the_prior(trained_run, tmp_path):
 # ---------------------------------------------------------------------------- recipes
 def test_recipes_resolve_list_and_are_recorded(tmp_path, capsys):
     from myodex.cli import main
-    from myodex.rl.recipes import RECIPES, get_recipe
+    from myodex.rl.recipes import DEFAULT_RECIPES, RECIPES, default_recipe, get_recipe
+    from myodex.robots import ROBOTS
 
     assert get_recipe("paper").env_config() == EnvConfig() and get_recipe("paper").ppo_config() == PPOConfig()
     exact = get_recipe("paper-myosuite").env_config()
@@ -335,7 +336,10 @@ def test_recipes_resolve_list_and_are_recorded(tmp_path, capsys):
         get_recipe("nope")
     assert main(["recipes", "--json"]) == 0
     listed = json.loads(capsys.readouterr().out)
-    assert {r["name"] for r in listed} == set(RECIPES) and sum(r["default"] for r in listed) == 1
+    assert {r["name"] for r in listed} == set(RECIPES)
+    assert sorted(robot for r in listed for robot in r["default_for"]) == sorted(ROBOTS)  # one default per robot
+    assert default_recipe() == DEFAULT_RECIPES["myohand"]
+    assert default_recipe(["effort_scale=0", "robot=adroit"]) == default_recipe(["robot = adroit"]) == DEFAULT_RECIPES["adroit"]
     run = tmp_path / "run"
     args = ["train", "--tasks", "mouse-lift", "--samples", "50", "--num-envs", "4", "--run-dir", str(run),
             "--eval-episodes", "1", "--ppo", "samples_per_iteration=64", "--ppo", "batch_size=32", "--no-progress",

@@ -148,13 +148,17 @@ def _single_task(name: str):
 
 
 def _cmd_recipes(args: argparse.Namespace) -> int:
-    from myodex.rl.recipes import DEFAULT_RECIPE, RECIPES
+    from myodex.rl.recipes import DEFAULT_RECIPES, RECIPES
+
+    def default_for(name: str) -> list[str]:
+        return [robot for robot, recipe in DEFAULT_RECIPES.items() if recipe == name]
 
     if args.json:
-        print(json.dumps([{**dataclasses.asdict(r), "default": r.name == DEFAULT_RECIPE} for r in RECIPES.values()], indent=1))
+        print(json.dumps([{**dataclasses.asdict(r), "default_for": default_for(r.name)} for r in RECIPES.values()], indent=1))
         return 0
     for recipe in RECIPES.values():
-        print(f"{recipe.name}{' (default)' if recipe.name == DEFAULT_RECIPE else ''}: {recipe.summary}")
+        robots = default_for(recipe.name)
+        print(f"{recipe.name}{f' (default: {chr(44).join(robots)})' if robots else ''}: {recipe.summary}")
         if recipe.algorithm != "ppo":
             print(f"  algorithm {recipe.algorithm}")
         for label, overrides in (("env", recipe.env), ("ppo", recipe.ppo), ("off-policy", recipe.off_policy)):
@@ -182,10 +186,10 @@ def _cmd_priors(args: argparse.Namespace) -> int:
 def _cmd_plan(args: argparse.Namespace) -> int:
     from myodex.overrides import apply_overrides
     from myodex.rl.planning import PlanConfig, plan_task
-    from myodex.rl.recipes import get_recipe
+    from myodex.rl.recipes import default_recipe, get_recipe
 
     task = _single_task(args.task)
-    env = apply_overrides(get_recipe(args.recipe).env_config(), args.env)
+    env = apply_overrides(get_recipe(args.recipe or default_recipe(args.env)).env_config(), args.env)
     config = apply_overrides(PlanConfig(), args.plan)
     plan = plan_task(task, env, config, log=None if args.quiet else print)
     path = plan.save(args.out)
@@ -196,9 +200,9 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from myodex.experiments.jobs import TrainJob
-    from myodex.rl.recipes import get_recipe
+    from myodex.rl.recipes import default_recipe, get_recipe
 
-    config = get_recipe(args.recipe).train_config(args.tasks, args.iterations, args.samples, args.env, args.ppo,
+    config = get_recipe(args.recipe or default_recipe(args.env)).train_config(args.tasks, args.iterations, args.samples, args.env, args.ppo,
                                                   args.off_policy, **_run_options(args))
     return _run_job(TrainJob(config), args)
 
@@ -376,8 +380,9 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from myodex.experiments.jobs import EvalJob, SynergyJob
     from myodex.rl.config import DistillConfig
-    from myodex.rl.recipes import DEFAULT_RECIPE
+    from myodex.rl.recipes import DEFAULT_RECIPES
 
+    recipe_defaults = ", ".join(f"{recipe} on the {robot}" for robot, recipe in DEFAULT_RECIPES.items())
     parser = argparse.ArgumentParser(prog="myodex", description="MyoDM tasks and the MyoDex prior on the MyoHand")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -422,7 +427,7 @@ def build_parser() -> argparse.ArgumentParser:
     plan = sub.add_parser("plan", help="a demonstration by trajectory optimisation (open-loop CEM from the pre-grasp)")
     plan.add_argument("task")
     plan.add_argument("--out", required=True, help="where the plan goes (.npz: actions + metrics)")
-    plan.add_argument("--recipe", default=DEFAULT_RECIPE, help="environment settings of this recipe")
+    plan.add_argument("--recipe", help=f"environment settings of this recipe (default: {recipe_defaults})")
     plan.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override (repeatable)")
     _robot_option(plan)
     plan.add_argument("--plan", action="append", default=[], metavar="KEY=VALUE",
@@ -433,7 +438,7 @@ def build_parser() -> argparse.ArgumentParser:
     train = sub.add_parser("train", help="PPO: a single-task expert or the multi-task agent (resumes a run)")
     train.add_argument("--tasks", required=True, help="task, set (e.g. myodex14) or comma list")
     _training_options(train)
-    train.add_argument("--recipe", default=DEFAULT_RECIPE, help=f"training recipe (default {DEFAULT_RECIPE}; `myodex recipes`)")
+    train.add_argument("--recipe", help=f"training recipe (default: {recipe_defaults}; `myodex recipes`)")
     train.set_defaults(func=_cmd_train)
 
     finetune = sub.add_parser("finetune", help="single-task PPO starting from a prior (policy, value, normalisation)")

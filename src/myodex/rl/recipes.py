@@ -232,7 +232,15 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
                                "light object lifts it in half the episodes before any learning "
                                "(benchmarks/exploration_lift.py)", env=_LIGHT, ppo=_SDE),
 )}
-DEFAULT_RECIPE = "paper"
+# The default recipe of each robot (docs/learning.md, "The study"); a user's --recipe always wins.
+DEFAULT_RECIPES = {"myohand": "paper", "adroit": "paper"}
+DEFAULT_RECIPE = DEFAULT_RECIPES["myohand"]
+
+
+def default_recipe(env_overrides: Sequence[str] = ()) -> str:
+    """The default recipe of the robot that ``env_overrides`` (``--env`` / ``--robot`` options) select."""
+    robot = apply_overrides(EnvConfig(), [o for o in env_overrides if o.partition("=")[0].strip() == "robot"]).robot
+    return DEFAULT_RECIPES[robot]
 
 
 def get_recipe(name: str) -> Recipe:
