@@ -157,8 +157,8 @@ def _cmd_recipes(args: argparse.Namespace) -> int:
         print(json.dumps([{**dataclasses.asdict(r), "default_for": default_for(r.name)} for r in RECIPES.values()], indent=1))
         return 0
     for recipe in RECIPES.values():
-        robots = default_for(recipe.name)
-        print(f"{recipe.name}{f' (default: {chr(44).join(robots)})' if robots else ''}: {recipe.summary}")
+        robots = ", ".join(default_for(recipe.name))
+        print(f"{recipe.name}{f' (default: {robots})' if robots else ''}: {recipe.summary}")
         if recipe.algorithm != "ppo":
             print(f"  algorithm {recipe.algorithm}")
         for label, overrides in (("env", recipe.env), ("ppo", recipe.ppo), ("off-policy", recipe.off_policy)):
@@ -202,8 +202,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from myodex.experiments.jobs import TrainJob
     from myodex.rl.recipes import default_recipe, get_recipe
 
-    config = get_recipe(args.recipe or default_recipe(args.env)).train_config(args.tasks, args.iterations, args.samples, args.env, args.ppo,
-                                                  args.off_policy, **_run_options(args))
+    recipe = get_recipe(args.recipe or default_recipe(args.env))
+    config = recipe.train_config(args.tasks, args.iterations, args.samples, args.env, args.ppo, args.off_policy,
+                                 **_run_options(args))
     return _run_job(TrainJob(config), args)
 
 
@@ -251,7 +252,7 @@ def _run_options(args: argparse.Namespace) -> dict:
 
 
 def _experiment_plan(args: argparse.Namespace):
-    from myodex.experiments.runner import read_manifest
+    from myodex.experiments.runner import RECIPE_OF_OLDER_ROOTS, read_manifest
     from myodex.experiments.specs import plan_experiment
 
     root = Path(args.run_root or f"runs/{args.spec}")
@@ -262,7 +263,7 @@ def _experiment_plan(args: argparse.Namespace):
             if manifest["spec"] == args.spec:
                 scale = manifest["scale"] if scale is None else scale
                 tasks = ",".join(manifest["tasks"]) if tasks is None else tasks
-                recipe = manifest.get("recipe", "paper") if recipe is None else recipe  # older roots: 'paper'
+                recipe = manifest.get("recipe", RECIPE_OF_OLDER_ROOTS) if recipe is None else recipe
         except FileNotFoundError:
             pass
     return root, plan_experiment(args.spec, scale, tasks, recipe)

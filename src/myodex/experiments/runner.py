@@ -28,6 +28,7 @@ from myodex.experiments.specs import Comparison, Evaluation, Plan, Run
 from myodex.system import usable_cores, write_atomic
 
 MANIFEST = "experiment.json"
+RECIPE_OF_OLDER_ROOTS = "paper"  # the default recipe when manifests did not record one
 STATES = ("done", "running", "failed", "blocked", "pending")
 
 
@@ -76,9 +77,8 @@ def read_plan(root: Path) -> Plan:
     runs = [Run(r["name"], job_from_dict(r), tuple(r["deps"])) for r in data["runs"]]
     comparisons = [Comparison(**c) for c in data.get("comparisons", [])]
     evaluations = [Evaluation(**e) for e in data.get("evaluations", [])]
-    # roots from before the recipe option were planned with 'paper', the default then
     return Plan(data["spec"], data["scale"], data["tasks"], runs, comparisons, evaluations, data["budget"],
-                data.get("recipe", "paper"))
+                data.get("recipe", RECIPE_OF_OLDER_ROOTS))
 
 
 def execute(root: Path, run: Run, threads: int) -> int:
