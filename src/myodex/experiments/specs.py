@@ -246,7 +246,9 @@ def plan_experiment(spec_name: str, scale: float | None = None, tasks: str | Non
     else:
         names = [t.name for t in resolve_tasks(spec.default_tasks)]
     effective = scale * spec.base_scale
-    plan = Plan(spec_name, scale, names, recipe=get_recipe(recipe or DEFAULT_RECIPE).name)
+    plan = Plan(spec_name, scale, names)
+    if recipe is not None:
+        plan.recipe = get_recipe(recipe).name
     builder = _Builder(plan, spec, _scaled(PAPER_PRETRAIN, effective), _scaled(PAPER_FINETUNE, effective),
                        max(1_000, round(PAPER_SAMPLES_PER_EXPERT * effective)))
     spi = get_recipe(plan.recipe).train_config("mouse-lift", 1, ppo=spec.ppo).ppo.samples_per_iteration
