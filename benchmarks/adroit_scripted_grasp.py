@@ -12,8 +12,12 @@ the object (contact sensors) when the carry starts and the mean grip term while 
 two fingers on the object).
 
     python benchmarks/adroit_scripted_grasp.py [--tasks duck-lift,stamp-stamp1,mug-drink3,cup-drink1] \
-        [--squeeze 0.3] [--synthesis v2] [--adroit-arm tcdm|stiff] [--trace TASK] [--out FILE]
+        [--squeeze 0.3] [--synthesis v2] [--grasp synthesised|retargeted] [--adroit-arm tcdm|stiff] [--trace TASK] \
+        [--out FILE]
 
+``--grasp retargeted`` scripts a different grasp: the MyoHand's synthesised grasp (the same ``--synthesis`` version,
+the one its learners lift with) retargeted onto the Adroit by ``env.retarget.retarget``, the pre-grasps' keypoint IK
+(about 10-15 s per task); the default ``synthesised`` is the Adroit's own search from its retargeted pre-grasp.
 ``--adroit-arm stiff`` runs the same script on the stiffer arm servos (``PhysicsConfig.adroit_arm``).
 ``--trace TASK`` also prints that task's script step by step: the object's height above its rest, the palm's
 distance from the object, the digits touching it, the hand's total normal force on it and the largest
@@ -23,20 +27,37 @@ hand servo torque, to see where a grasp is lost.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import mujoco
 import numpy as np
 
+from myodex import physics as scene
 from myodex.bench import write_record
 from myodex.env import EnvConfig, TrackingBatch
-from myodex.env.grasp_synthesis import DIGITS, SYNTHESIS_VERSIONS, synthesised_grasp
+from myodex.env.grasp_synthesis import DIGITS, SYNTHESIS_VERSIONS, GraspCost, synthesised_grasp
 from myodex.env.kinematics import minimum_jerk, object_following_arm
 from myodex.env.muscle_hold import last_resting_frame, robot_start
+from myodex.env.retarget import retarget
 from myodex.physics import AdroitArm, PhysicsConfig
 from myodex.robots import ARM_ROOT_JOINT, ROBOTS
 from myodex.tasks import CONTROL_DT, resolve_tasks
 
 ARM = 6
+GRASPS = ("synthesised", "retargeted")
+
+
+def adroit_grasp(task, physics: PhysicsConfig, pregrasp: str, synthesis: str, source: str) -> tuple[np.ndarray, dict]:
+    """The Adroit grasp the script closes on, and its ``GraspCost`` parts (digit distances)."""
+    if source == "synthesised":
+        return synthesised_grasp(task.name, physics, pregrasp, "adroit", version=synthesis)
+    myohand_physics = dataclasses.replace(physics, adroit_arm=PhysicsConfig().adroit_arm)  # the MyoHand rejects "stiff"
+    myohand = scene.load_model(task.object, myohand_physics)
+    adroit = scene.load_model(task.object, physics, "adroit")
+    grasp = synthesised_grasp(task.name, myohand_physics, pregrasp, "myohand", version=synthesis)[0]
+    qpos = retarget(myohand, grasp, adroit, ROBOTS["adroit"].robot_dofs, adroit.body(task.object).id).qpos
+    cost = GraspCost(adroit, qpos, adroit.body(task.object).id, ROBOTS["adroit"], synthesis)
+    return qpos, cost(qpos[:ROBOTS["adroit"].robot_dofs])[1]
 
 
 def rebuild(batch: TrackingBatch, ctrl: np.ndarray, data: mujoco.MjData) -> int:
@@ -66,12 +87,13 @@ def trace_line(batch: TrackingBatch, step: int, ctrl: np.ndarray, data: mujoco.M
             f"{np.abs(data.actuator_force[ARM:]).max():8.3f}")
 
 
-def scripted(task, squeeze: float, synthesis: str, physics: PhysicsConfig, trace: bool = False) -> dict:
+def scripted(task, squeeze: float, synthesis: str, physics: PhysicsConfig, trace: bool = False,
+             grasp_source: str = "synthesised") -> dict:
     config = EnvConfig(robot="adroit", num_threads=1, physics=physics)
     batch = TrackingBatch([task], config, seed=0)
     model, dofs = batch.backend.models[0], ROBOTS["adroit"].robot_dofs
     pregrasp = robot_start(task.name, config.physics, config.pregrasp, "adroit")[:dofs]
-    grasp, parts = synthesised_grasp(task.name, config.physics, config.pregrasp, "adroit", version=synthesis)
+    grasp, parts = adroit_grasp(task, config.physics, config.pregrasp, synthesis, grasp_source)
     target = grasp[:dofs].copy()
     target[ARM:] += squeeze * (grasp[ARM:dofs] - pregrasp[ARM:])
     leave = last_resting_frame(task)
@@ -117,14 +139,16 @@ def main() -> None:
     parser.add_argument("--tasks", default="duck-lift,stamp-stamp1,mug-drink3,cup-drink1")
     parser.add_argument("--squeeze", type=float, default=0.3)
     parser.add_argument("--synthesis", default="v2", choices=SYNTHESIS_VERSIONS)
+    parser.add_argument("--grasp", default="synthesised", choices=GRASPS,
+                        help="the Adroit's own synthesised grasp, or the MyoHand's retargeted onto it")
     parser.add_argument("--adroit-arm", default=PhysicsConfig().adroit_arm, choices=AdroitArm.__args__)
     parser.add_argument("--trace", default=None, metavar="TASK", help="also print this task's script step by step")
     parser.add_argument("--out", default=None, help="write the JSON record here (default: nowhere)")
     args = parser.parse_args()
     physics = PhysicsConfig(adroit_arm=args.adroit_arm)
-    rows = [scripted(task, args.squeeze, args.synthesis, physics, trace=task.name == args.trace)
+    rows = [scripted(task, args.squeeze, args.synthesis, physics, trace=task.name == args.trace, grasp_source=args.grasp)
             for task in resolve_tasks(args.tasks)]
-    print(f"Adroit ({args.adroit_arm} arm), scripted grasp ({args.synthesis}, squeeze {args.squeeze}) and rigid carry "
+    print(f"Adroit ({args.adroit_arm} arm), scripted grasp ({args.grasp} {args.synthesis}, squeeze {args.squeeze}) and rigid carry "
           f"along the reference")
     print(f"{'task':16s} {'thumb':>6s} {'fingers (mm)':>26s} {'S':>6s} {'max lift':>9s} {'off table':>9s} {'length':>7s} {'arm lag':>8s} {'past range':>10s} {'target speed':>12s}  touching when the carry starts, mean grip while carrying")
     for row in rows:
