@@ -364,3 +364,38 @@ def test_grasp_arm_action_on_the_adroit_centres_the_arm_servos_on_the_path():
         np.testing.assert_allclose(ctrl[6:], hand)
         np.testing.assert_allclose(batch.controls(np.ones((1, 30)))[0], batch._ctrl_range[:, 1])
         np.testing.assert_allclose(batch.controls(-np.ones((1, 30)))[0], batch._ctrl_range[:, 0])
+
+
+def test_the_planner_closes_the_adroit_fingers_and_plans_around_the_grasp_arm_path(tmp_path, capsys):
+    """The CEM planner on the Adroit: its closing bias acts on the four fingers' flexion servos (a positive
+    action flexes), the arm's knots start at 0 (action 0 carries the arm under arm_action="grasp"), the plan
+    replays deterministically; without a carried arm (no demonstrated Adroit arm) it says what to use."""
+    from myodex.rl.planning import Plan, arm_guess
+
+    model = physics.load_model("duck", physics.PhysicsConfig(), "adroit")
+    closing = ROBOTS["adroit"].closing_actuator_ids(model)
+    flexed = [model.joint(model.actuator_trnid[a, 0]).name for a in closing]
+    assert sorted(flexed) == sorted(f"{f}J{j}" for f in ("FF", "MF", "RF", "LF") for j in (0, 1, 2))
+    assert (model.actuator_ctrlrange[closing, 0] == 0).all()  # fully open at -1 .. flexed at +1
+    task = get_task("duck-lift")
+    env = EnvConfig(robot="adroit", arm_action="grasp", grasp_synthesis="v2")
+    np.testing.assert_array_equal(arm_guess(_batch([task.name], env), task), np.zeros((task.horizon, 6)))
+    out = tmp_path / "plan.npz"
+    assert main(["plan", "duck-lift", "--robot", "adroit", "--recipe", "adroit-grasp-arm", "--out", str(out), "--quiet",
+                 "--plan", "population=2", "--plan", "elites=1", "--plan", "iterations=1"]) == 0
+    plan = Plan.load(out)
+    assert plan.actions.shape == (task.horizon, 30) and plan.env["object_weight"] == 1.0  # the recipe trains at 0.2
+    from dataclasses import asdict
+
+    from myodex.rl.recipes import get_recipe
+
+    evaluated = get_recipe("adroit-grasp-arm").env_config().for_evaluation()
+    assert plan.env == json.loads(json.dumps(asdict(evaluated)))  # planned from t = 0 at the pre-grasp, as evaluations run
+    replay = TrackingBatch([task], evaluated)
+    for action in plan.actions:
+        if replay.step(action[None].astype(float)).terminated[0]:
+            break
+    assert replay.episode_metrics(0)["success"] == pytest.approx(plan.success)
+    capsys.readouterr()
+    assert main(["plan", "duck-lift", "--robot", "adroit", "--out", str(out), "--quiet"]) == 2  # 'paper': arm held
+    assert "arm_action='grasp'" in capsys.readouterr().err

@@ -786,3 +786,51 @@ def test_a_run_stored_by_an_older_myodex_resumes(trained_run, tmp_path):
     assert result.iteration == 3
     with pytest.raises(ConfigMismatchError, match="seed: run has 0, now 4"):
         store_job(run, TrainJob(_tiny(seed=4)))
+
+
+def test_a_new_policy_starts_as_a_clone_of_its_plans(tmp_path, monkeypatch):
+    """demonstrations: the policy's mean is fitted to a plan's actions at its replay's states, the clone's
+    actor waits for the critic, and a plan made for another task or other settings is refused by name;
+    plan_demonstrations plans each task into RUN/plans first (once: a rerun reuses them)."""
+    import torch
+
+    from myodex.rl import planning, training
+
+    task = get_task("mouse-lift")
+    env = EnvConfig(muscle_action="hold")
+    plan = planning.plan_task(task, env, planning.PlanConfig(population=2, elites=1, iterations=1))
+    plan.save(tmp_path / "mouse.npz")
+    for name, value in (("BC_STEPS", 200), ("BC_REPLAYS", 2), ("BC_ROUNDS", 2)):  # a small fit, fast
+        monkeypatch.setattr(training, name, value)
+    config = _tiny(tasks="mouse-lift", env=env, demonstrations=("mouse.npz",))
+    run = RunDirectory(tmp_path / "run")
+    session = training._resume_or_build(config, run)
+    observations, actions = planning.replay_plan(plan, env)
+    assert len(actions) >= 10 and np.array_equal(actions, plan.actions[:len(actions)])
+    policy = session.model.policy
+    with torch.no_grad():
+        cloned = policy.get_distribution(torch.as_tensor(session.env.normalize_obs(observations))).distribution.mean
+    error, unfitted = float(torch.mean((cloned - torch.as_tensor(actions)) ** 2)), float(np.mean(actions ** 2))
+    assert error < 0.01 * unfitted  # fitted (measured 7e-7 against 0.026): an untrained policy's mean is ~0
+    monitor = training._TrainingMonitor(None, config)
+    monitor.init_callback(session.model)
+    monitor.on_rollout_start()
+    assert not any(p.requires_grad for p in training._actor_parameters(policy))  # the critic learns first
+    session.model.num_timesteps = training.BC_CRITIC_ITERATIONS * config.samples_per_iteration
+    monitor.on_rollout_start()
+    assert all(p.requires_grad for p in training._actor_parameters(policy))
+    session.env.close()
+    with pytest.raises(ValueError, match="mouse.npz: a plan for mouse-lift, which this run does not train"):
+        training._resume_or_build(_tiny(tasks="cylindersmall-lift", env=env, demonstrations=("mouse.npz",)),
+                                  RunDirectory(tmp_path / "other"))
+    with pytest.raises(ValueError, match=r"other environment settings \(env.muscle_action\)"):
+        planning.replay_plan(plan, EnvConfig())
+    with pytest.raises(ValueError, match="warm-start a new PPO policy"):
+        _tiny(demonstrations=("mouse.npz",), algorithm="sac")
+    made = []
+    monkeypatch.setattr(planning, "plan_task", lambda task, env: made.append(task.name) or plan)
+    monkeypatch.setattr(training, "BC_STEPS", 1)
+    for _ in range(2):
+        training._resume_or_build(_tiny(tasks="mouse-lift", env=env, plan_demonstrations=True),
+                                  RunDirectory(tmp_path / "planned")).env.close()
+    assert made == ["mouse-lift"] and (tmp_path / "planned" / "plans" / "mouse-lift.npz").is_file()

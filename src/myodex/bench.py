@@ -324,12 +324,12 @@ def optimise_grip(task, config=None, iterations: int = 6, population: int = 32, 
     """The best constant muscle pattern for ``grip_trial`` on ``task``, by the cross-entropy method
     (start: flexors 0.3, other muscles 0.05, std 0.25). Returns the best trial's numbers and pattern."""
     from myodex import physics
-    from myodex.env.muscle_hold import closing_actuators
     from myodex.env.tracking import NUM_ARM, NUM_MUSCLES
+    from myodex.robots import ROBOTS
 
     rng = np.random.default_rng(seed)
     mean = np.full(NUM_MUSCLES, 0.05)
-    mean[closing_actuators(physics.load_model(task.object)) - NUM_ARM] = 0.3
+    mean[ROBOTS["myohand"].closing_actuator_ids(physics.load_model(task.object)) - NUM_ARM] = 0.3
     std = np.full(NUM_MUSCLES, 0.25)
     best: dict = {"cost": np.inf}
     start = time.perf_counter()
@@ -354,15 +354,14 @@ def optimise_grip(task, config=None, iterations: int = 6, population: int = 32, 
 def squeeze_controls(batch, test: GraspTest = GraspTest()) -> np.ndarray:
     """(steps, N, nu) controls of the scripted squeeze-and-lift from each env's pre-grasp."""
     from myodex.env.tracking import NUM_ARM
-
-    from myodex.env.muscle_hold import closing_actuators
+    from myodex.robots import ROBOTS
 
     steps = test.close_steps + test.lift_steps + test.hold_steps
     phase = np.clip((np.arange(1, steps + 1) - test.close_steps) / test.lift_steps, 0.0, 1.0)
     rise = test.lift * minimum_jerk(phase)
     ctrl = np.repeat(batch.controls(np.zeros((batch.num_envs, ACTION_SIZE)))[None], steps, axis=0)
     ctrl[:, :, NUM_ARM:] = 0.05
-    ctrl[:, :, closing_actuators(batch.backend.models[0])] = test.squeeze
+    ctrl[:, :, ROBOTS["myohand"].closing_actuator_ids(batch.backend.models[0])] = test.squeeze
     ctrl[:, :, 2] = np.minimum(batch._init_qpos[None, :, 2] + rise[:, None], batch._arm_ctrl_range[2, 1])
     return ctrl
 

@@ -199,11 +199,12 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from myodex.experiments.jobs import TrainJob
+    from myodex.experiments.jobs import TrainJob, relative_to_root
     from myodex.rl.recipes import default_recipe, get_recipe
 
     recipe = get_recipe(args.recipe or default_recipe(args.env))
     config = recipe.train_config(args.tasks, args.iterations, args.samples, args.env, args.ppo, args.off_policy,
+                                 demonstrations=tuple(relative_to_root(p, args.run_dir) for p in args.demonstrations),
                                  **_run_options(args))
     return _run_job(TrainJob(config), args)
 
@@ -440,6 +441,8 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--tasks", required=True, help="task, set (e.g. myodex14) or comma list")
     _training_options(train)
     train.add_argument("--recipe", help=f"training recipe (default: {recipe_defaults}; `myodex recipes`)")
+    train.add_argument("--demonstrations", action="append", default=[], metavar="PLAN",
+                       help="a plan (myodex plan --out) to behaviour-clone the new policy to first (repeatable)")
     train.set_defaults(func=_cmd_train)
 
     finetune = sub.add_parser("finetune", help="single-task PPO starting from a prior (policy, value, normalisation)")

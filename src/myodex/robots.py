@@ -40,6 +40,8 @@ class Robot(abc.ABC):
     # contacts between that digit (the body and all below it) and the object (``physics.add_contact_sensors``).
     grip_digits: tuple[str, ...] = ()
     table_body: str = ""  # the table's body: a contact sensor tells an object resting or tipped on it from a lifted one
+    # Actuators a positive action closes the hand with: the CEM planner's closing bias and the scripted squeezes.
+    closing_actuators: tuple[str, ...] = ()
     arm_dofs: int = 6
 
     @property
@@ -64,6 +66,10 @@ class Robot(abc.ABC):
         raise ValueError(f"adroit_arm='stiff' changes the Adroit's arm servos; robot {self.name!r} has none of them "
                          f"(leave adroit_arm='tcdm', or use robot='adroit')")
 
+    def closing_actuator_ids(self, model: mujoco.MjModel) -> np.ndarray:
+        """Indices of ``closing_actuators`` in ``model`` (a scene of this robot)."""
+        return np.array([model.actuator(name).id for name in self.closing_actuators], dtype=int)
+
     def require_myohand(self, what: str) -> None:
         """Muscle-only features (synergies, muscle warm start, demonstrated MyoHand joints) say so."""
         if self.muscles == 0:
@@ -82,6 +88,11 @@ def robot_bodies(spec: mujoco.MjSpec) -> list:
 
 
 # ---------------------------------------------------------------------------------------- MyoHand
+# Muscles that close the hand: long and thumb flexors, opponens, interossei and lumbricals.
+HAND_CLOSING_MUSCLES = ("FDS5", "FDS4", "FDS3", "FDS2", "FDP5", "FDP4", "FDP3", "FDP2", "FPL", "OP",
+                        "RI2", "LU_RB2", "UI_UB2", "RI3", "LU_RB3", "UI_UB3", "RI4", "LU_RB4", "UI_UB4",
+                        "RI5", "LU_RB5", "UI_UB5")
+
 @dataclass(frozen=True)
 class MyoHand(Robot):
     def compose(self, object_name: str) -> mujoco.MjSpec:
@@ -120,6 +131,10 @@ ADROIT_FINGER_KP = 1.0  # every finger and thumb joint (as gymnasium)
 ADROIT_THJ4_RANGE = (-1.0, 1.0)  # TCDM's ctrlrange for the thumb base (gymnasium leaves the default -1 1)
 ADROIT_REMOVED_BODIES = ("Object", "vive_tracker")  # the relocate task's ball and its mocap tracker
 ADROIT_REMOVED_SITES = ("target",)
+# The four fingers' flexion servos (J2 at the knuckle, J1 and its tendon-coupled J0 distal; ranges 0 to 1.6 rad,
+# positive flexes): +a moves each target a of the way from the pre-grasp to full flexion. The thumb's joints
+# oppose and flex along mixed signs and are left out.
+ADROIT_CLOSING_SERVOS = tuple(f"A_{finger}J{j}" for finger in ("FF", "MF", "RF", "LF") for j in (2, 1, 0))
 ADROIT_PREGRASPS = "adroit_pregrasps.json"  # package data (myodex/data), written by scripts/adroit_pregrasps.py
 
 
@@ -182,11 +197,13 @@ ROBOTS: dict[str, Robot] = {r.name: r for r in (
     MyoHand("myohand", "MyoHand: 6 shoulder + 23 hand joints, 6 shoulder servos + 39 muscles (myosuite)",
             robot_dofs=29, num_actuators=45, muscles=39, wrist_body="lunate",
             pregrasp_source="the reference file's robot_init, repaired (or shipped)",
-            grip_digits=("proximal_thumb", "proxph2", "proxph3", "proxph4", "proxph5"), table_body="simpleGraniteTable"),
+            grip_digits=("proximal_thumb", "proxph2", "proxph3", "proxph4", "proxph5"), table_body="simpleGraniteTable",
+            closing_actuators=HAND_CLOSING_MUSCLES),
     Adroit("adroit", "Adroit: 6-DoF arm + 24-DoF hand, 30 position servos (gymnasium-robotics, TCDM's control)",
            robot_dofs=30, num_actuators=30, muscles=0, wrist_body="palm",
            pregrasp_source=f"retargeted from the MyoHand's repaired pre-grasp (myodex/data/{ADROIT_PREGRASPS})",
-           grip_digits=("thproximal", "ffproximal", "mfproximal", "rfproximal", "lfproximal"), table_body="table"),
+           grip_digits=("thproximal", "ffproximal", "mfproximal", "rfproximal", "lfproximal"), table_body="table",
+           closing_actuators=ADROIT_CLOSING_SERVOS),
 )}
 DEFAULT_ROBOT = "myohand"
 

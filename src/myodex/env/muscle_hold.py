@@ -22,16 +22,7 @@ from scipy.optimize import lsq_linear
 
 from myodex.env.observation import HAND_DOF, NUM_ARM
 
-# Muscles that close the hand: long and thumb flexors, opponens, interossei and lumbricals.
-HAND_CLOSING_MUSCLES = ("FDS5", "FDS4", "FDS3", "FDS2", "FDP5", "FDP4", "FDP3", "FDP2", "FPL", "OP",
-                        "RI2", "LU_RB2", "UI_UB2", "RI3", "LU_RB3", "UI_UB3", "RI4", "LU_RB4", "UI_UB4",
-                        "RI5", "LU_RB5", "UI_UB5")
 HOLD_REGULARISATION = 1e-3  # weight of |a|^2 (N m)^2: among postures held equally well, the least effort
-
-
-def closing_actuators(model: mujoco.MjModel) -> np.ndarray:
-    """Actuator indices of ``HAND_CLOSING_MUSCLES``."""
-    return np.array([model.actuator(name).id for name in HAND_CLOSING_MUSCLES])
 
 
 def muscle_gains(model: mujoco.MjModel, qpos: np.ndarray, dofs: slice,

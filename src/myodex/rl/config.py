@@ -155,6 +155,10 @@ class TrainConfig:
     checkpoint_at: tuple[int, ...] = ()  # kept forever (e.g. the paper's 2500, 7500, 12500, 37500)
     init_from: str | None = None  # checkpoint to start from (fine-tuning), relative to the run root; None: from scratch
     reset_log_std: bool = False  # fine-tuning: restart exploration at ppo.log_std_init instead of the prior's
+    # Plans (myodex plan, .npz) the new PPO policy is behaviour-cloned to before training, relative to the run root;
+    # plan_demonstrations: without them, plan each task first (myodex.rl.planning, kept in RUN/plans) and clone those
+    demonstrations: tuple[str, ...] = ()
+    plan_demonstrations: bool = False
     recipe: str = "paper"  # the named recipe env and ppo started from (myodex.rl.recipes); runs before recipes: paper
     algorithm: str = "ppo"  # one of ALGORITHMS; the off-policy ones read off_policy (ppo: its iteration size only)
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -182,8 +186,16 @@ class TrainConfig:
                              "entropy (off_policy.ent_coef)")
         if self.algorithm != "ppo" and self.ppo.use_sde:
             raise ValueError(f"ppo.use_sde (gSDE exploration) is built for PPO here, not for {self.algorithm}")
+        if self.clones_plans and (self.algorithm != "ppo" or self.init_from):
+            raise ValueError("demonstrations warm-start a new PPO policy: not with an off-policy algorithm "
+                             f"({self.algorithm}) or a prior (init_from)")
         if self.ppo.log_std_decay_success is not None and self.eval_every == 0:
             raise ValueError("ppo.log_std_decay_success is checked at the periodic evaluations: set --eval-every > 0")
+
+    @property
+    def clones_plans(self) -> bool:
+        """A new policy starts as a behaviour clone of plans (given or made first)."""
+        return bool(self.demonstrations) or self.plan_demonstrations
 
     @property
     def samples_per_iteration(self) -> int:

@@ -1,10 +1,11 @@
 """Demonstrations by trajectory optimisation: open-loop action sequences found by the cross-entropy
 method over a piecewise-linear (knot) parameterisation, rolled out in large batches through the
-batched environment, warm-started from the demonstrated (reference ``robot``) shoulder trajectory.
+batched environment. The arm's knots start at 0 where action 0 already carries the arm along the reference
+(``arm_action`` "grasp" or "object", either robot), else at the demonstrated (reference ``robot``) shoulder
+trajectory (MyoHand); the hand's at ``closure`` on the robot's hand-closing actuators (muscles or flexion servos).
 
 Sequences live in the policy's own action space, so a plan is directly a behaviour-cloning target
-(``myodex.rl.training`` can start a policy from plans: ``TrainConfig.demonstrations``). The score is
-the environment's return plus ``success_bonus`` per step within 1 cm and ``lift_bonus`` per step lifted
+(``TrainConfig.demonstrations``: PPO starts from a policy fitted to plans, ``replay_plan``). The score is the environment's return plus ``success_bonus`` per step within 1 cm and ``lift_bonus`` per step lifted
 with the reference, from t = 0 at the pre-grasp, as the paper evaluates.
 """
 
@@ -20,7 +21,6 @@ from pathlib import Path
 import numpy as np
 
 from myodex.env.config import EnvConfig
-from myodex.env.muscle_hold import closing_actuators
 from myodex.env.rollout import rollout
 from myodex.env.tracking import NUM_ARM, TrackingBatch
 from myodex.robots import get_robot
@@ -38,7 +38,7 @@ class PlanConfig:
     min_std: float = 0.03
     success_bonus: float = 1.0  # per step within the success distance
     lift_bonus: float = 2.0  # per step the reference is lifted, times the fraction of its height reached
-    closure: float = 0.2  # initial action on the hand-closing muscles (TCDM: +0.2 on the fingers)
+    closure: float = 0.2  # initial action on the hand-closing actuators (TCDM: +0.2 on the fingers)
     seed: int = 0
 
 
@@ -68,6 +68,48 @@ class Plan:
                 return cls(actions=data["actions"], **json.loads(str(data["meta"])))
         except (OSError, KeyError, ValueError) as error:
             raise ValueError(f"{path}: not a myodex plan ({error})") from None
+
+
+def replay_plan(plan: Plan, env: EnvConfig, copies: int = 1, noise: float = 0.0,
+                seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(samples, obs) raw observations and (samples, actions) the plan's actions at them: ``plan`` replayed from
+    t = 0 under ``env``'s evaluation settings, which must be the ones it was made for (a plan is open loop:
+    elsewhere it does something else). ``copies`` - 1 more replays play the plan with Gaussian action noise
+    ``noise`` (DART's perturbed demonstrations): states beside the plan's, labelled with its action at that step."""
+    from myodex.rl.config import config_differences
+    from myodex.tasks import get_task
+
+    evaluated = env.for_evaluation()
+    differing = config_differences({"env": plan.env}, {"env": asdict(evaluated)})
+    if differing:
+        raise ValueError(f"the plan for {plan.task} was made with other environment settings ({', '.join(differing)}); "
+                         f"make it again with this run's --recipe and --env (myodex plan)")
+    batch = TrackingBatch([get_task(plan.task)] * copies, evaluated, seed=seed)
+    batch.reset(np.arange(copies))
+    rng = np.random.default_rng(seed)
+    live = np.ones(copies, dtype=bool)
+    observations, actions = [], []
+    for action in plan.actions.astype(float):
+        observation = batch.observe()
+        observations.append(observation[live])
+        actions.append(np.repeat(action[None], live.sum(), axis=0))
+        played = np.clip(action + noise * rng.standard_normal((copies, len(action))), -1.0, 1.0)
+        played[0] = action
+        result = batch.step(played)
+        live &= ~(result.terminated | result.truncated)
+        if not live.any():
+            break
+    return np.concatenate(observations), np.concatenate(actions).astype(np.float32)
+
+
+def arm_guess(batch: TrackingBatch, task: Task) -> np.ndarray:
+    """(horizon, 6) the arm knots' start: 0 where action 0 carries the arm (``arm_action`` "grasp" or "object"),
+    else the demonstrated shoulder (the MyoHand's; the Adroit has no demonstrated arm)."""
+    if batch.config.arm_action != "pregrasp":
+        return np.zeros((task.horizon, NUM_ARM))
+    get_robot(batch.config.robot).require_myohand(
+        "the planner's demonstrated arm (arm_action='pregrasp'; arm_action='grasp' plans around the grasp's arm path)")
+    return demonstrated_shoulder(batch, task)
 
 
 def demonstrated_shoulder(batch: TrackingBatch, task: Task) -> np.ndarray:
@@ -118,15 +160,15 @@ def score_sequences(batch: TrackingBatch, actions: np.ndarray, config: PlanConfi
 def cem_search(batch: TrackingBatch, shoulder_guess: np.ndarray, config: PlanConfig, log=None,
                label: str = "") -> tuple[float, np.ndarray, dict]:
     """Open-loop CEM: each env of ``batch`` plays its own knot sequence from its reset for
-    ``len(shoulder_guess)`` steps; the knots start at ``shoulder_guess`` ((steps, 6) shoulder actions) and
-    ``config.closure`` on the hand-closing muscles. Returns the best score, its (steps, actions)
+    ``len(shoulder_guess)`` steps; the knots start at ``shoulder_guess`` ((steps, 6) arm actions) and
+    ``config.closure`` on the robot's hand-closing actuators. Returns the best score, its (steps, actions)
     sequence and its episode metrics."""
     rng = np.random.default_rng(config.seed)
     horizon = len(shoulder_guess)
     knot_at = np.round(np.linspace(0, horizon - 1, config.knots)).astype(int)
     mean = np.zeros((config.knots, batch.action_size))
     mean[:, :NUM_ARM] = shoulder_guess[knot_at]
-    mean[:, closing_actuators(batch.backend.models[0])] = config.closure
+    mean[:, get_robot(batch.config.robot).closing_actuator_ids(batch.backend.models[0])] = config.closure
     std = np.full_like(mean, config.muscle_std)
     std[:, :NUM_ARM] = config.shoulder_std
     best_score, best_actions, best_metrics = -np.inf, None, None
@@ -148,12 +190,12 @@ def cem_search(batch: TrackingBatch, shoulder_guess: np.ndarray, config: PlanCon
 
 def plan_task(task: Task, env: EnvConfig | None = None, config: PlanConfig = PlanConfig(),
               log=None) -> Plan:
-    """Open-loop CEM from the pre-grasp; returns the best sequence found and its metrics."""
-    env = dataclasses.replace(env or EnvConfig(), reference_init=0.0, init_qpos_noise=0.0, object_position_noise=0.0)
-    get_robot(env.robot).require_myohand("the CEM planner (muscle closure, demonstrated shoulder)")
+    """Open-loop CEM from the pre-grasp under the evaluation protocol (``EnvConfig.for_evaluation``: t = 0, the
+    object at full weight, whatever starts the recipe trains from); returns the best sequence and its metrics."""
+    env = (env or EnvConfig()).for_evaluation()
     batch = TrackingBatch([task] * config.population, env, seed=config.seed)
     start = time.perf_counter()
-    score, actions, metrics = cem_search(batch, demonstrated_shoulder(batch, task), config, log, task.name)
+    score, actions, metrics = cem_search(batch, arm_guess(batch, task), config, log, task.name)
     return Plan(task=task.name, actions=actions.astype(np.float32), success=metrics["success"],
                 max_lift=metrics["max_lift"], lifted_success=metrics["lifted_success"], score=score,
                 rollouts=config.iterations * config.population, seconds=time.perf_counter() - start,

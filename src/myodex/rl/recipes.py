@@ -26,6 +26,7 @@ class Recipe:
     ppo: tuple[str, ...] = ()  # PPOConfig overrides
     algorithm: str = "ppo"  # myodex.rl.config.ALGORITHMS
     off_policy: tuple[str, ...] = ()  # OffPolicyConfig overrides (SAC, TQC, CrossQ)
+    plan_demonstrations: bool = False  # plan each task first and start from a clone of the plans (TrainConfig)
 
     def env_config(self, base: EnvConfig | None = None) -> EnvConfig:
         return apply_overrides(base or EnvConfig(), self.env)
@@ -45,7 +46,8 @@ class Recipe:
         ppo_config = apply_overrides(self.ppo_config(), ppo)
         return TrainConfig(tasks=tasks, iterations=budget_iterations(iterations, samples, ppo_config.samples_per_iteration),
                            recipe=self.name, algorithm=self.algorithm, env=apply_overrides(self.env_config(), env),
-                           ppo=ppo_config, off_policy=apply_overrides(self.off_policy_config(), off_policy), **options)
+                           ppo=ppo_config, off_policy=apply_overrides(self.off_policy_config(), off_policy),
+                           **{"plan_demonstrations": self.plan_demonstrations, **options})
 
 
 # Levers shared by the candidate recipes (docs/learning.md, "Levers"): a start that stays still
@@ -223,6 +225,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("adroit-grasp-arm", "'adroit-grasp' on the stiff arm servos (adroit_arm=stiff), with action 0's arm reaching "
                                "the synthesised grasp's arm while the object rests and carrying it along the reference",
            env=_ADROIT_GRASP_ARM, ppo=_HARDER_UPDATES),
+    Recipe("adroit-plan", "'adroit-grasp-arm' from a behaviour clone of an open-loop plan of each task (myodex plan: "
+                          "CEM from the pre-grasp, the +0.2 finger-flexion bias), exploration std 0.05 around it",
+           env=_ADROIT_GRASP_ARM, ppo=_HARDER_UPDATES + ("log_std_init=-3.0",), plan_demonstrations=True),
     Recipe("shaped-follow", "'shaped-harder' with the shoulder's action 0 carrying the hand along the reference "
                             "object motion (arm_action=object) instead of holding the pre-grasp; no reference-state init",
            env=_FOLLOW, ppo=_HARDER_UPDATES),

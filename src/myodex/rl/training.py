@@ -81,6 +81,10 @@ class _TrainingMonitor(BaseCallback):
         and the lift curriculum's object weight."""
         if self.config.env.object_weight != 1.0:
             self.training_env.venv.batch.set_object_weight(self.config.env.object_weight_at(self.model.num_timesteps))
+        if self.config.clones_plans:  # a cloned policy: its actor waits until the critic has learned its returns
+            learning = self.model.num_timesteps >= BC_CRITIC_ITERATIONS * self.samples_per_iteration
+            for parameter in _actor_parameters(self.model.policy):
+                parameter.requires_grad_(learning)
         ceiling = log_std_ceiling(self.ppo, self.model.num_timesteps, self.decay_start)
         if ceiling is not None:
             with torch.no_grad():
@@ -147,6 +151,74 @@ def initialise_from_prior(model, env: VecNormalize, config: TrainConfig, run_roo
         reset_log_std(model, config.ppo)
 
 
+BC_STEPS = 2000  # full-batch Adam steps fitting the policy's mean to the plans' actions
+BC_LEARNING_RATE = 1e-3
+BC_REPLAYS = 32  # replays of each plan: itself and 31 with action noise BC_NOISE, so the clone holds beside it
+BC_NOISE = 0.1
+BC_ROUNDS = 3  # normaliser updates (one iteration of steps each), each followed by a fit
+# PPO iterations after cloning that update only the value function: with the untrained critic's advantages the
+# first policy update undoes the clone (a lift of 17 cm to 1 cm in one iteration on the Adroit's duck-lift).
+BC_CRITIC_ITERATIONS = 5
+
+
+def _actor_parameters(policy) -> list:
+    """The parameters of an SB3 actor-critic policy's action distribution (its critic's are the others)."""
+    return [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters(), policy.log_std]
+
+
+def initialise_from_plans(model, env: VecNormalize, config: TrainConfig, run: RunDirectory) -> float:
+    """A warm start by behaviour cloning (the first half of DAPG): the policy's mean fitted (mean squared error)
+    to the actions of the plans in ``config.demonstrations`` (or, with ``plan_demonstrations``, of plans made first)
+    at the observations of their replays (``BC_REPLAYS``, all
+    but one with action noise, labelled with the plan's action). The clone is fitted on normalised observations, and
+    a clone fitted to a few hundred states breaks when the normaliser's statistics move, so in each of ``BC_ROUNDS``
+    the normaliser first sees one iteration of the current policy's own (stochastic) training steps: the last fit
+    is on inputs scaled as its first rollouts scale them. Returns the final loss."""
+    from myodex.rl.planning import Plan, replay_plan
+
+    trained = {task.name for task in resolve_tasks(config.tasks)}
+    plans = [Plan.load(under_root(run.path.parent, path)) for path in config.demonstrations] or _plan_tasks(config, run)
+    replays = []
+    for path, plan in zip(config.demonstrations or [p.task for p in plans], plans):
+        if plan.task not in trained:
+            raise ValueError(f"{path}: a plan for {plan.task}, which this run does not train ({config.tasks})")
+        replays.append(replay_plan(plan, config.env, BC_REPLAYS, BC_NOISE, config.seed))
+    observations = np.concatenate([o for o, _ in replays])
+    actions = torch.as_tensor(np.concatenate([a for _, a in replays]), device=model.device)
+    optimiser = torch.optim.Adam(model.policy.parameters(), lr=BC_LEARNING_RATE)
+    observation = env.venv.reset()
+    for _ in range(BC_ROUNDS):
+        for _ in range(config.n_steps):
+            env.obs_rms.update(observation)
+            action, _ = model.predict(env.normalize_obs(observation), deterministic=False)
+            observation, *_ = env.venv.step(action)
+        inputs = torch.as_tensor(env.normalize_obs(observations), dtype=torch.float32, device=model.device)
+        for _ in range(BC_STEPS):
+            loss = torch.mean((model.policy.get_distribution(inputs).distribution.mean - actions) ** 2)
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+    return float(loss.detach())
+
+
+def _plan_tasks(config: TrainConfig, run: RunDirectory) -> list:
+    """``plan_demonstrations``: a plan of each task (``plan_task``, default ``PlanConfig``), kept in RUN/plans so a
+    run that stops before its first checkpoint does not plan again."""
+    from myodex.rl.planning import Plan, plan_task
+
+    plans = []
+    for task in resolve_tasks(config.tasks):
+        path = run.path / "plans" / f"{task.name}.npz"
+        if not path.exists():
+            print(f"planning {task.name} (open-loop CEM from the pre-grasp) for the behaviour-cloned start", file=sys.stderr)
+            plan = plan_task(task, config.env)
+            plan.save(path)
+            print(f"{task.name}: plan S {plan.success:.3f}, max lift {100 * plan.max_lift:.1f} cm "
+                  f"({plan.rollouts * task.horizon:,} samples, {plan.seconds:.0f} s) -> {path}", file=sys.stderr)
+        plans.append(Plan.load(path))
+    return plans
+
+
 def _due(iteration: int, every: int) -> bool:
     return every > 0 and iteration % every == 0
 
@@ -171,7 +243,9 @@ class _Session:
 
 def _resume_or_build(config: TrainConfig, run: RunDirectory) -> _Session:
     """The run's latest checkpoint (model, normalisation, iteration, wall time), or a new model
-    (from the prior for a fine-tuning); metrics rows past that point are dropped."""
+    (from the prior for a fine-tuning); metrics rows past that point are dropped. A new run's wall time includes
+    planning and cloning its demonstrations."""
+    began = time.perf_counter()
     env = make_training_env(config)
     latest = run.latest_checkpoint()
     if latest is not None:
@@ -185,9 +259,13 @@ def _resume_or_build(config: TrainConfig, run: RunDirectory) -> _Session:
         model = build_model(env, config)
         if config.init_from:
             initialise_from_prior(model, env, config, run.path.parent)
-        session = _Session(config, run, env, model, 0, 0.0, False)
+        cloned = initialise_from_plans(model, env, config, run) if config.clones_plans else None
+        session = _Session(config, run, env, model, 0, 0.0, False, started=began)
     run.truncate_metrics(session.iteration if session.resumed else -1)
     model.set_logger(configure(str(run.tensorboard_dir), ["tensorboard"]))
+    if not session.resumed and config.clones_plans:
+        model.logger.record("train/behaviour_cloning_loss", cloned)
+        model.logger.dump(0)
     return session
 
 
