@@ -161,6 +161,8 @@ def _cmd_recipes(args: argparse.Namespace) -> int:
         print(f"{recipe.name}{f' (default: {robots})' if robots else ''}: {recipe.summary}")
         if recipe.algorithm != "ppo":
             print(f"  algorithm {recipe.algorithm}")
+        if recipe.plan_demonstrations:
+            print("  starts from a behaviour clone of a plan of each task (plan_demonstrations)")
         for label, overrides in (("env", recipe.env), ("ppo", recipe.ppo), ("off-policy", recipe.off_policy)):
             if overrides:
                 print(f"  --{label} " + f" --{label} ".join(overrides))

@@ -86,6 +86,7 @@ _LIGHT_COARSE = _LIGHT + ("coarse_tracking_scale=1.0",)
 # initial noise is cut by the same factor 4 (std 0.05), so the start stays as still as at a quarter of the range.
 _REACH = _LIGHT_COARSE + ("arm_action_scale=1.0",)
 _REACH_PPO = _HARDER_UPDATES + ("arm_log_std_init=-3.0",)
+_REACH_PPO_ANNEALED = _REACH_PPO + ("final_log_std=-3.0", "log_std_decay_start=1000000")
 # A grip to aim for: the demonstrated hand (clipped into the joint ranges) is 2.3-3.2 rad from the pre-grasp
 # on stamp-stamp1, cup-drink1 and hammer-use1, where the squared hand-pose term pays nothing; exp(-|dq|)
 # pays 0.04-0.10 there and 1 in the grasp (docs/learning.md, "Sixth session").
@@ -216,6 +217,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("shaped-grasp-arm", "'shaped-grasp-pose' with the shoulder's action 0 reaching the synthesised (v2) grasp's "
                                "arm while the object rests and carrying it along the reference from there; no "
                                "reference-state starts", env=_GRASP_ARM, ppo=_REACH_PPO),
+    Recipe("shaped-grasp-arm-annealed", "'shaped-grasp-arm' with the exploration std annealed from 0.2 to 0.05 "
+                                        "between 1M and 2M samples, once the object is lifted at full weight",
+           env=_GRASP_ARM, ppo=_REACH_PPO_ANNEALED),
     Recipe("adroit-shaped", "the Adroit with the levers that need no muscles or demonstrated joints: lifted-phase and "
                             "broad tracking, no effort, the lift curriculum, the grip term, restarts where it held "
                             "the object; shaped-harder's PPO updates", env=_ADROIT, ppo=_HARDER_UPDATES),
