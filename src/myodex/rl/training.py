@@ -169,11 +169,11 @@ def _actor_parameters(policy) -> list:
 def initialise_from_plans(model, env: VecNormalize, config: TrainConfig, run: RunDirectory) -> float:
     """A warm start by behaviour cloning (the first half of DAPG): the policy's mean fitted (mean squared error)
     to the actions of the plans in ``config.demonstrations`` (or, with ``plan_demonstrations``, of plans made first)
-    at the observations of their replays (``BC_REPLAYS``, all
-    but one with action noise, labelled with the plan's action). The clone is fitted on normalised observations, and
-    a clone fitted to a few hundred states breaks when the normaliser's statistics move, so in each of ``BC_ROUNDS``
-    the normaliser first sees one iteration of the current policy's own (stochastic) training steps: the last fit
-    is on inputs scaled as its first rollouts scale them. Returns the final loss."""
+    at the observations of their replays (``BC_REPLAYS``, all but one with action noise, labelled with the plan's
+    action). The clone is fitted on normalised observations, and a clone of a few hundred states breaks when the
+    normaliser's statistics move, so in each of ``BC_ROUNDS`` the normaliser first sees one iteration of the
+    current policy's own (stochastic) training steps: the last fit is on inputs scaled as its first rollouts scale
+    them. Returns the final loss."""
     from myodex.rl.planning import Plan, replay_plan
 
     trained = {task.name for task in resolve_tasks(config.tasks)}
