@@ -176,13 +176,15 @@ def initialise_from_plans(model, env: VecNormalize, config: TrainConfig, run: Ru
     them. Returns the final loss."""
     from myodex.rl.planning import Plan, replay_plan
 
-    trained = {task.name for task in resolve_tasks(config.tasks)}
-    plans = [Plan.load(under_root(run.path.parent, path)) for path in config.demonstrations] or _plan_tasks(config, run)
-    replays = []
-    for path, plan in zip(config.demonstrations or [p.task for p in plans], plans):
-        if plan.task not in trained:
-            raise ValueError(f"{path}: a plan for {plan.task}, which this run does not train ({config.tasks})")
-        replays.append(replay_plan(plan, config.env, BC_REPLAYS, BC_NOISE, config.seed))
+    if config.demonstrations:
+        trained = {task.name for task in resolve_tasks(config.tasks)}
+        plans = [Plan.load(under_root(run.path.parent, path)) for path in config.demonstrations]
+        for path, plan in zip(config.demonstrations, plans):
+            if plan.task not in trained:
+                raise ValueError(f"{path}: a plan for {plan.task}, which this run does not train ({config.tasks})")
+    else:
+        plans = _plan_tasks(config, run)
+    replays = [replay_plan(plan, config.env, BC_REPLAYS, BC_NOISE, config.seed) for plan in plans]
     observations = np.concatenate([o for o, _ in replays])
     actions = torch.as_tensor(np.concatenate([a for _, a in replays]), device=model.device)
     optimiser = torch.optim.Adam(model.policy.parameters(), lr=BC_LEARNING_RATE)
