@@ -6,7 +6,7 @@ from envcheck import assert_batched_equals_single
 from myodex.env import ACTION_SIZE, EnvConfig, RewardConfig, TrackingBatch
 from myodex.env.observation import time_encoding
 from myodex.env.reward import reward_terms
-from myodex.tasks import get_task
+from myodex.tasks import CONTROL_DT, get_task
 
 
 def _random_actions(seed, steps, n):
@@ -768,3 +768,35 @@ def test_grasp_arm_action_reaches_the_synthesised_grasp_arm_while_the_object_res
     np.testing.assert_allclose(base[rest:], np.clip(carried, *batch._arm_ctrl_range.T), atol=1e-12)
     with pytest.raises(ValueError, match="use one of them"):
         EnvConfig(arm_action="grasp", reference_init=0.5)
+
+
+def test_the_velocity_feedforward_leads_the_arm_path_by_the_servo_lag_and_the_servoed_arm_keeps_up():
+    """arm_feedforward="velocity": action 0's shoulder targets are the path plus tau times its velocity, tau the
+    servo's (kv + joint damping) / kp; driven at action 0 the arm then stays several times closer to the path."""
+    task = get_task("duck-lift")
+    plain = TrackingBatch([task], EnvConfig(arm_action="grasp", num_threads=1), seed=0)
+    led = TrackingBatch([task], EnvConfig(arm_action="grasp", arm_feedforward="velocity", num_threads=1), seed=0)
+    model = plain.backend.models[0]
+    dof = model.jnt_dofadr[model.actuator_trnid[0, 0]]
+    tau = (model.dof_damping[dof] - model.actuator_biasprm[0, 2]) / model.actuator_gainprm[0, 0]
+    assert 0.1 < tau < 0.2  # the critically damped shoulder servo: 6 policy steps behind a ramp
+    path = plain._arm_base[0]
+    velocity = np.gradient(path, CONTROL_DT, axis=0)
+    moving = np.flatnonzero(np.abs(velocity[:, 0]) > 0.05)
+    assert moving.size  # the duck's path moves the first slide
+    unclipped = (led._arm_base[0, moving, 0] > led._arm_ctrl_range[0, 0]) & (led._arm_base[0, moving, 0] < led._arm_ctrl_range[0, 1])
+    np.testing.assert_allclose(led._arm_base[0, moving, 0][unclipped], (path[moving, 0] + tau * velocity[moving, 0])[unclipped], atol=1e-9)
+
+    def mean_distance_from_path(batch):
+        batch.observe()
+        distances = []
+        for _ in range(task.horizon):
+            batch.step(np.zeros((1, batch.action_size)))
+            distances.append(np.abs(batch.backend.qpos[0, :6] - path[min(int(batch.step_count[0]), len(path) - 1)]))
+        return float(np.mean(distances))
+
+    assert mean_distance_from_path(plain) > 3 * mean_distance_from_path(led)  # measured 6.4x (benchmarks/arm_servo_lag.py)
+    with pytest.raises(ValueError, match="arm_feedforward leads the arm_action path"):
+        EnvConfig(arm_feedforward="velocity")
+    with pytest.raises(ValueError, match="arm_feedforward must be"):
+        EnvConfig(arm_action="grasp", arm_feedforward="acceleration")

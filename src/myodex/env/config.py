@@ -89,6 +89,11 @@ class EnvConfig:
     # stamp policy lifts from near-grasp starts only where their arm sits (benchmarks/start_arm_swap.py). Any robot:
     # on the Adroit the path is the centre of its arm servos' piecewise-linear action map (position_action="pregrasp").
     arm_action: Literal["pregrasp", "object", "grasp"] = "pregrasp"
+    # "velocity": action 0 leads that path by its servos' lag, target = path + tau * d(path)/dt with tau =
+    # (kv + joint damping) / kp per shoulder servo (a position servo following a ramp trails it by tau in steady
+    # state). Without it the MyoHand's critically damped servos (tau 0.12-0.13 s, 6 policy steps) trail the mug's
+    # drinking motion by up to 0.77 rad; with it by 0.13 rad, the rest joint limits (benchmarks/arm_servo_lag.py).
+    arm_feedforward: Literal["none", "velocity"] = "none"
     observe_activations: bool = False  # append the 39 muscle activations to the observation (myosuite does)
     reset: Literal["pregrasp", "approach"] = "pregrasp"  # approach: planned free-space reach first
     # repaired: inside joint ranges, out of object and table; repaired-hand: the first repair (wrist and
@@ -149,6 +154,11 @@ class EnvConfig:
             raise ValueError(f"reset must be 'pregrasp' or 'approach', got {self.reset!r}")
         if self.arm_action not in ("pregrasp", "object", "grasp"):
             raise ValueError(f"arm_action must be 'pregrasp', 'object' or 'grasp', got {self.arm_action!r}")
+        if self.arm_feedforward not in ("none", "velocity"):
+            raise ValueError(f"arm_feedforward must be 'none' or 'velocity', got {self.arm_feedforward!r}")
+        if self.arm_feedforward != "none" and self.arm_action == "pregrasp":
+            raise ValueError("arm_feedforward leads the arm_action path, and arm_action='pregrasp' holds the arm "
+                             "still: set arm_action to 'object' or 'grasp', or arm_feedforward to 'none'")
         if self.arm_action != "pregrasp" and self.reference_init > 0:
             raise ValueError(f"reference_init starts at the demonstrated arm posture, which arm_action={self.arm_action!r} "
                              "does not follow (the arm would jump at the first step); use one of them")

@@ -173,6 +173,9 @@ class TrackingBatch:
         arm_joints = model.actuator_trnid[:NUM_ARM, 0]
         self._arm_half_range = (model.jnt_range[arm_joints, 1] - model.jnt_range[arm_joints, 0]) / 2
         self._arm_ctrl_range = model.actuator_ctrlrange[:NUM_ARM].copy()
+        # Seconds a shoulder servo trails a ramp by: its force kp (u - q) - kv dq balances the joint damping's d dq.
+        arm_dofs = model.jnt_dofadr[arm_joints]
+        self._arm_servo_lag = (model.dof_damping[arm_dofs] - model.actuator_biasprm[:NUM_ARM, 2]) / model.actuator_gainprm[:NUM_ARM, 0]
         self._ctrl_range = model.actuator_ctrlrange.copy()
         if not robot.muscles:  # every actuator a joint servo: the qpos index of its joint
             self._actuated_qpos = model.jnt_qposadr[model.actuator_trnid[:, 0]]
@@ -238,9 +241,11 @@ class TrackingBatch:
                                   version=self.config.grasp_synthesis)[0][self.robot.arm_dofs:self.robot.robot_dofs]
                 for t in self.unique_tasks])
         if self.config.arm_action != "pregrasp":  # (tasks, steps, 6) shoulder targets at action 0
-            arm = [self._arm_path(task, start[:NUM_ARM], p, q)
-                   for task, start, p, q in zip(self.unique_tasks, init_qpos, self._target_pos, self._target_quat)]
-            self._arm_base = np.clip(np.array(arm), self._arm_ctrl_range[:, 0], self._arm_ctrl_range[:, 1])
+            arm = np.array([self._arm_path(task, start[:NUM_ARM], p, q)
+                            for task, start, p, q in zip(self.unique_tasks, init_qpos, self._target_pos, self._target_quat)])
+            if self.config.arm_feedforward == "velocity":
+                arm = arm + self._arm_servo_lag * np.gradient(arm, CONTROL_DT, axis=1)
+            self._arm_base = np.clip(arm, self._arm_ctrl_range[:, 0], self._arm_ctrl_range[:, 1])
 
     def _arm_path(self, task: Task, pregrasp_arm: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
         """The shoulder's action-0 targets over the reference steps (``EnvConfig.arm_action``): the pre-grasp arm

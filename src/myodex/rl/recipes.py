@@ -136,6 +136,9 @@ _GRASP_POSE = _GRASP_FRONTIER + ("grasp_pose_scale=1.0",)
 # synthesis v2 for every task: v1's cup grasp overlaps the hand's own geoms by 11.4 mm with almost no opposition
 # (normal cosines -0.29 / -0.08), v2's has none and -0.83 / -0.99; on the stamp both oppose (docs/environment.md).
 _GRASP_ARM = _GRASP_POSE + ("arm_action=grasp", "reference_init=0.0", "grasp_synthesis=v2")
+# And that path led by the shoulder servos' lag (tau = 0.12-0.13 s): at action 0 the arm then trails it 6-8x less
+# (benchmarks/arm_servo_lag.py), where the policy had to learn the lead; mug-drink3 lost its fast lowering to it.
+_GRASP_ARM_LED = _GRASP_ARM + ("arm_feedforward=velocity",)
 
 # The Adroit (position servos, no muscles, no demonstrated Adroit joints): the levers that need neither, on
 # shaped-harder's PPO updates: lifted-phase and broad tracking, no effort term, the lift curriculum, the grip
@@ -220,6 +223,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("shaped-grasp-arm-annealed", "'shaped-grasp-arm' with the exploration std annealed from 0.2 to 0.05 "
                                         "between 1M and 2M samples, once the object is lifted at full weight",
            env=_GRASP_ARM, ppo=_REACH_PPO_ANNEALED),
+    Recipe("shaped-grasp-arm-led", "'shaped-grasp-arm-annealed' with action 0's arm path led by the shoulder servos' "
+                                   "lag (velocity feed-forward), so that the arm at action 0 keeps up with fast motions",
+           env=_GRASP_ARM_LED, ppo=_REACH_PPO_ANNEALED),
     Recipe("adroit-shaped", "the Adroit with the levers that need no muscles or demonstrated joints: lifted-phase and "
                             "broad tracking, no effort, the lift curriculum, the grip term, restarts where it held "
                             "the object; shaped-harder's PPO updates", env=_ADROIT, ppo=_HARDER_UPDATES),
