@@ -35,6 +35,31 @@ def test_play_kinematic_json_is_perfect(capsys):
     assert metrics["object_error"] < 1e-9 and metrics["orientation_error"] < 1e-6
 
 
+def test_play_trace_follows_the_reference_step_by_step_and_names_the_missed_steps(capsys, tmp_path):
+    """--trace: one CSV row per step; kinematic, every step within the success distance and the heights equal the
+    reference's; with zero action on a lift the object stays on the table and the missed steps are named."""
+    import csv
+
+    from myodex.render import missed_steps
+
+    path = tmp_path / "trace.csv"
+    code, out, _ = _run(capsys, "play", "duck-lift", "--kinematic", "--trace", str(path))
+    rows = list(csv.DictReader(path.open()))
+    assert code == 0 and len(rows) == 67 and [int(r["step"]) for r in rows] == list(range(1, 68))
+    assert all(r["within"] == "True" for r in rows) and "outside the success distance: 0, steps none" in out
+    heights = np.array([[float(r["object_height_cm"]), float(r["target_height_cm"])] for r in rows])
+    np.testing.assert_allclose(heights[:, 0], heights[:, 1], atol=0.01)
+    assert heights[:, 1].max() > 5  # the duck goes up along its reference
+    code, out, _ = _run(capsys, "play", "duck-lift", "--trace", str(path))
+    rows = list(csv.DictReader(path.open()))
+    lifted = [int(r["step"]) for r in rows if float(r["target_height_cm"]) > 2]
+    assert code == 0 and all(r["within"] == "False" for r in rows if int(r["step"]) in lifted[5:])
+    assert all(float(r["object_height_cm"]) < 2 for r in rows)
+    runs = missed_steps([{"step": int(r["step"]), "within": r["within"] == "True"} for r in rows])
+    assert runs and f"steps {runs[0][0]}-{runs[0][1]}" in out
+    assert missed_steps([{"step": s, "within": s in (3, 4, 7)} for s in range(1, 10)]) == [(1, 2), (5, 6), (8, 9)]
+
+
 def test_play_writes_watchable_video(capsys, tmp_path):
     imageio = pytest.importorskip("imageio.v2")
     path = tmp_path / "lift.mp4"

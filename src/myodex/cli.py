@@ -83,26 +83,35 @@ def _print_physics_comparison(rows: list[dict], physics, as_json: bool) -> None:
         print(f"{workload:10s} {ours:12.0f} {theirs:12.0f} {ours / theirs:14.2f}")
 
 
-def _print_episode(label: str, metrics: dict, frames: list, as_json: bool) -> None:
+def _print_episode(label: str, metrics: dict, frames: list, trace: list[dict], as_json: bool) -> None:
+    from myodex.render import missed_steps
+
     if as_json:
         print(json.dumps(metrics, indent=1))
         return
     print(f"{label}: success {metrics['success']:.3f}  object error {metrics['object_error']:.4f} m  "
           f"orientation error {metrics['orientation_error']:.4f} rad  solved {metrics['solved']}  "
           f"steps {metrics['episode_length']}")
+    if "trace" in metrics:
+        runs = missed_steps(trace)
+        missed = sum(last - first + 1 for first, last in runs)
+        spans = ", ".join(f"{first}-{last}" if last > first else f"{first}" for first, last in runs) or "none"
+        print(f"trace: {metrics['trace']} ({len(trace)} steps; outside the success distance: {missed}, steps {spans})")
     if "video" in metrics:
         print(f"video: {metrics['video']} ({len(frames)} frames)")
 
 
-def _record(task, step, batch, video: str | None) -> tuple[dict, list]:
-    from myodex.render import EpisodeRenderer, record_episode, write_video
+def _record(task, step, batch, video: str | None, trace_path: str | None = None) -> tuple[dict, list, list[dict]]:
+    from myodex.render import EpisodeRenderer, record_episode, write_trace, write_video
 
     renderer = EpisodeRenderer(task, batch.config.physics, robot=batch.config.robot) if video else None
-    metrics, frames = record_episode(batch, step, renderer)
+    metrics, frames, trace = record_episode(batch, step, renderer)
     if renderer is not None:
         renderer.close()
         metrics["video"] = str(write_video(frames, video))
-    return metrics, frames
+    if trace_path:
+        metrics["trace"] = str(write_trace(trace, trace_path))
+    return metrics, frames, trace
 
 
 class _RobotOption(argparse.Action):
@@ -132,9 +141,9 @@ def _cmd_play(args: argparse.Namespace) -> int:
     batch = TrackingBatch([task], apply_overrides(EnvConfig(), args.env), seed=args.seed)
     zero = np.zeros((1, batch.action_size))
     step = (lambda _: batch.step_kinematic()) if args.kinematic else (lambda _: batch.step(zero))
-    metrics, frames = _record(task, step, batch, args.video)
+    metrics, frames, trace = _record(task, step, batch, args.video, args.trace)
     mode = "kinematic reference" if args.kinematic else "physics, zero action"
-    _print_episode(f"{task.name} ({mode})", metrics, frames, args.json)
+    _print_episode(f"{task.name} ({mode})", metrics, frames, trace, args.json)
     return 0
 
 
@@ -363,13 +372,16 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
     from myodex.overrides import apply_overrides
 
+    if not (args.out or args.trace):
+        raise ValueError("render writes a video (--out FILE.mp4), a per-step trace (--trace FILE.csv) or both: give one")
     policy = TrainedPolicy.load(args.checkpoint)
     task = _single_task(args.task)
     batch = TrackingBatch([task], apply_overrides(policy.train_config.env.for_evaluation(), args.env), seed=args.seed)
     rng = np.random.default_rng(args.seed)
-    metrics, frames = _record(task, lambda obs: batch.step(policy.act(obs, not args.stochastic, rng)), batch, args.out)
+    metrics, frames, trace = _record(task, lambda obs: batch.step(policy.act(obs, not args.stochastic, rng)), batch,
+                                     args.out, args.trace)
     _print_episode(f"{task.name} ({policy.path.name}, {'stochastic' if args.stochastic else 'deterministic'})",
-                   metrics, frames, args.json)
+                   metrics, frames, trace, args.json)
     return 0
 
 
@@ -415,6 +427,7 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--kinematic", action="store_true",
                       help="move the object exactly along its reference (metrics must be perfect)")
     play.add_argument("--video", help="write an mp4 of the episode (offscreen rendering)")
+    play.add_argument("--trace", help="per-step CSV: position error (mm), orientation error (deg), object and target height (cm), on table, within the success distance")
     play.add_argument("--seed", type=int, default=0)
     play.add_argument("--json", action="store_true")
     play.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override (repeatable)")
@@ -493,10 +506,11 @@ def build_parser() -> argparse.ArgumentParser:
     _robot_option(evaluate)
     evaluate.set_defaults(func=_cmd_eval)
 
-    render = sub.add_parser("render", help="offscreen video of a policy rollout, target drawn as a ghost")
+    render = sub.add_parser("render", help="offscreen video of a policy rollout, target drawn as a ghost, and/or its per-step trace")
     render.add_argument("checkpoint", help="iter_<N>.zip, a run directory for its latest checkpoint, or a shipped policy's name")
     render.add_argument("--task", required=True)
-    render.add_argument("--out", required=True, help="video path (.mp4)")
+    render.add_argument("--out", help="video path (.mp4)")
+    render.add_argument("--trace", help="per-step CSV: position error (mm), orientation error (deg), object and target height (cm), on table, within the success distance")
     render.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     render.add_argument("--seed", type=int, default=0)
     render.add_argument("--json", action="store_true")

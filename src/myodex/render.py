@@ -78,10 +78,13 @@ class EpisodeRenderer:
         self.renderer.close()
 
 
-def record_episode(batch, step, renderer: EpisodeRenderer | None = None) -> tuple[dict, list[np.ndarray]]:
+def record_episode(batch, step, renderer: EpisodeRenderer | None = None
+                   ) -> tuple[dict, list[np.ndarray], list[dict]]:
     """Run environment 0 of ``batch`` for one episode, ``step(observation) -> StepResult`` advancing
-    it; returns the episode's metrics and, with a renderer, one frame per step (target as a ghost)."""
+    it; returns the episode's metrics, with a renderer one frame per step (target as a ghost), and the
+    per-step trace (``trace_row``): where along the reference the episode scored and where it did not."""
     frames: list[np.ndarray] = []
+    trace: list[dict] = []
 
     def snapshot():
         if renderer is not None:
@@ -90,10 +93,45 @@ def record_episode(batch, step, renderer: EpisodeRenderer | None = None) -> tupl
 
     snapshot()
     for done in rollout(batch, step):
+        trace.append(trace_row(int(batch.step_count[0]), done.result, batch.config.success_distance))
         snapshot()
         if 0 in done.ended:  # the batch is reset only when the next step is asked for
             break
-    return batch.episode_metrics(0), frames
+    return batch.episode_metrics(0), frames, trace
+
+
+def trace_row(step: int, result, success_distance: float) -> dict:
+    """Environment 0's tracking after one step, in the units of the paper's tables (mm, degrees, cm)."""
+    return {"step": step, "position_error_mm": round(1000 * float(result.position_error[0]), 2),
+            "orientation_error_deg": round(float(np.degrees(result.orientation_error[0])), 2),
+            "object_height_cm": round(100 * float(result.object_height[0]), 2),
+            "target_height_cm": round(100 * float(result.target_height[0]), 2),
+            "on_table": bool(result.on_table[0]), "within": bool(result.position_error[0] < success_distance)}
+
+
+def missed_steps(trace: list[dict]) -> list[tuple[int, int]]:
+    """The runs of consecutive steps outside the success distance, as (first, last) step pairs."""
+    runs: list[tuple[int, int]] = []
+    for row in trace:
+        if row["within"]:
+            continue
+        if runs and runs[-1][1] == row["step"] - 1:
+            runs[-1] = (runs[-1][0], row["step"])
+        else:
+            runs.append((row["step"], row["step"]))
+    return runs
+
+
+def write_trace(trace: list[dict], path: str | Path) -> Path:
+    import csv
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(trace[0]))
+        writer.writeheader()
+        writer.writerows(trace)
+    return path
 
 
 def write_video(frames: list[np.ndarray], path: str | Path, fps: int = round(1 / CONTROL_DT)) -> Path:

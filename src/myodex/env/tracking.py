@@ -59,6 +59,11 @@ class StepResult:
     truncated: np.ndarray  # (N,) bool: reached the end of the reference
     physics_failure: np.ndarray  # (N,) bool
     terms: dict[str, np.ndarray]  # reward terms, (N,) each
+    position_error: np.ndarray  # (N,) m, object to its reference position after the step (S counts it < 1 cm)
+    orientation_error: np.ndarray  # (N,) rad
+    object_height: np.ndarray  # (N,) m above the object's start
+    target_height: np.ndarray  # (N,) m, the reference's, above the same start
+    on_table: np.ndarray  # (N,) bool: the object touches the table
 
 
 class HeldStates:
@@ -577,7 +582,8 @@ class TrackingBatch:
         # A failed simulation's state is garbage: its episode ends on the last finite observation.
         observation[failed] = self._last_observation[failed]
         self._last_observation = observation
-        return StepResult(observation, reward, terminated, truncated, failed, terms)
+        return StepResult(observation, reward, terminated, truncated, failed, terms, position_error, orientation_error,
+                          object_pos[:, 2] - self._start_height, tgt_pos[:, 2] - self._start_height, on_table)
 
     def _record_curriculum(self, ended: np.ndarray) -> None:
         """Each ended episode that started at a grasp level adds its competence (``GraspCurriculum``)."""
