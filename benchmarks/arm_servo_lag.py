@@ -28,19 +28,13 @@ from myodex.tasks import resolve_tasks
 FEEDFORWARDS = ("none", "velocity")
 
 
-def path_errors(task, config) -> np.ndarray:
-    """(horizon, 6) |q_arm - path| after each step of an all-zero-action episode; the path is the one action 0
-    follows without feed-forward, clipped into the joint ranges."""
-    batch = TrackingBatch([task], config, seed=0)
-    path = TrackingBatch([task], dataclasses.replace(config, arm_feedforward="none"), seed=0)._arm_base[0]
-    model = batch.backend.models[0]
-    path = np.clip(path, *model.jnt_range[model.actuator_trnid[:NUM_ARM, 0]].T)
+def path_errors(batch: TrackingBatch, path: np.ndarray) -> np.ndarray:
+    """(horizon, 6) |q_arm - path| after each step of an all-zero-action episode of the batch's one task."""
     batch.observe()
     errors = []
-    for _ in range(task.horizon):
+    for _ in range(int(batch.horizon[0])):
         batch.step(np.zeros((1, batch.action_size)))
-        step = min(int(batch.step_count[0]), len(path) - 1)
-        errors.append(np.abs(batch.backend.qpos[0, :NUM_ARM] - path[step]))
+        errors.append(np.abs(batch.backend.qpos[0, :NUM_ARM] - path[min(int(batch.step_count[0]), len(path) - 1)]))
     return np.array(errors)
 
 
@@ -56,9 +50,12 @@ def main() -> None:
     print(f"{'task':16s}" + "".join(f" | {f:>8s}: mean / worst (rad)" for f in FEEDFORWARDS) + " | mean ratio")
     rows = []
     for task in resolve_tasks(args.tasks):
+        batches = {f: TrackingBatch([task], dataclasses.replace(base, arm_feedforward=f), seed=0) for f in FEEDFORWARDS}
+        model = batches["none"].backend.models[0]  # the path action 0 follows without the lead, inside the joint ranges
+        path = np.clip(batches["none"]._arm_base[0], *model.jnt_range[model.actuator_trnid[:NUM_ARM, 0]].T)
         row = {"task": task.name}
-        for feedforward in FEEDFORWARDS:
-            errors = path_errors(task, dataclasses.replace(base, arm_feedforward=feedforward))
+        for feedforward, batch in batches.items():
+            errors = path_errors(batch, path)
             row[feedforward] = {"mean_rad": float(errors.mean()), "worst_rad": float(errors.max())}
         ratio = row["none"]["mean_rad"] / row["velocity"]["mean_rad"]
         rows.append(row)

@@ -91,8 +91,8 @@ class EnvConfig:
     arm_action: Literal["pregrasp", "object", "grasp"] = "pregrasp"
     # "velocity": action 0 leads that path by its servos' lag, target = path + tau * d(path)/dt with tau =
     # (kv + joint damping) / kp per shoulder servo (a position servo following a ramp trails it by tau in steady
-    # state). Without it the MyoHand's critically damped servos (tau 0.12-0.13 s, 6 policy steps) trail the mug's
-    # drinking motion by up to 0.77 rad; with it by 0.13 rad, the rest joint limits (benchmarks/arm_servo_lag.py).
+    # state). At action 0 the MyoHand's critically damped servos (tau 0.12-0.13 s, 6 policy steps) trail the mug's
+    # path by up to 0.77 rad without it, 0.09 rad with it (benchmarks/arm_servo_lag.py).
     arm_feedforward: Literal["none", "velocity"] = "none"
     observe_activations: bool = False  # append the 39 muscle activations to the observation (myosuite does)
     reset: Literal["pregrasp", "approach"] = "pregrasp"  # approach: planned free-space reach first

@@ -567,7 +567,8 @@ class TrackingBatch:
         stats["orientation_error"] += np.where(valid, orientation_error, 0.0)
         stats["simulated_steps"] += valid
         stats["return"] += reward
-        height = np.where(valid, object_pos[:, 2] - self._start_height, 0.0)
+        object_height = object_pos[:, 2] - self._start_height
+        height = np.where(valid, object_height, 0.0)
         stats["max_lift"] = np.maximum(stats["max_lift"], height)
         stats["off_table_steps"] += (height >= OFF_TABLE_HEIGHT) & ~on_table
         stats["lifted_success_steps"] += valid & (position_error < self.config.success_distance) & (
@@ -583,7 +584,7 @@ class TrackingBatch:
         observation[failed] = self._last_observation[failed]
         self._last_observation = observation
         return StepResult(observation, reward, terminated, truncated, failed, terms, position_error, orientation_error,
-                          object_pos[:, 2] - self._start_height, tgt_pos[:, 2] - self._start_height, on_table)
+                          object_height, tgt_pos[:, 2] - self._start_height, on_table)
 
     def _record_curriculum(self, ended: np.ndarray) -> None:
         """Each ended episode that started at a grasp level adds its competence (``GraspCurriculum``)."""
