@@ -15,7 +15,7 @@ from myodex.cli import main
 from myodex.env import EnvConfig, TrackingBatch
 from myodex.env.retarget import max_penetration, retarget
 from myodex.env.muscle_hold import repaired_pregrasp
-from myodex.robots import ROBOTS, adroit_pregrasps
+from myodex.robots import ROBOTS, adroit_pregrasps, get_robot
 from myodex.tasks import ADROIT14, CONTROL_DT, MYODEX14, TCDM26, TCDM40, all_tasks, get_task, task_sets
 
 ADROIT = EnvConfig(robot="adroit")
@@ -41,7 +41,10 @@ def test_adroit_scene_composes_for_every_object():
         a, h = adroit.body(name).id, hand.body(name).id
         np.testing.assert_allclose(adroit.body_mass[a], hand.body_mass[h])
         np.testing.assert_allclose(adroit.body_ipos[a], hand.body_ipos[h])
-        np.testing.assert_allclose(adroit.body_inertia[a], hand.body_inertia[h])
+        # myosuite's compiler bounds every principal inertia below at 1e-4 (the Adroit's does not): the airplane's
+        # smallest, 9.5e-5 kg m^2 from its decomposition alone, is raised to it in the MyoHand scene
+        bound = get_robot("myohand").compose(name).compiler.boundinertia
+        np.testing.assert_allclose(np.maximum(adroit.body_inertia[a], bound), hand.body_inertia[h])
         assert physics.collision_geoms(adroit, name) == physics.collision_geoms(hand, name)
 
 

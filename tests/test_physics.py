@@ -8,6 +8,7 @@ from myodex import assets, physics
 from myodex.bench import forearm_position, scripted_grasp
 from myodex.env import ACTION_SIZE, EnvConfig, TrackingBatch
 from myodex.physics import PhysicsConfig
+from myodex.robots import get_robot
 from myodex.overrides import apply_overrides, override
 from myodex.tasks import resolve_tasks
 
@@ -128,6 +129,40 @@ def test_scripted_squeeze_on_concave_objects(collision):
     for row in rows:
         assert np.isfinite(row["object_lift"]) and abs(row["object_lift"]) < 0.1, row
         assert row["wrist_lift"] > 0.05, row  # the shoulder carried the hand up
+
+
+@pytest.mark.parametrize("robot", ["myohand", "adroit"])
+def test_object_mass_comes_from_the_collision_geoms_alone(robot):
+    """object_mass="collision": the object weighs what its convex decomposition weighs, as if the render mesh
+    were not there (here: deleted before compiling); as shipped the render mesh adds its own solid, and the
+    hand, arm and table are the same under both settings."""
+    shipped = physics.load_model("mug", PhysicsConfig(object_mass="myosuite"), robot=robot)
+    ours = physics.load_model("mug", robot=robot)
+    spec = get_robot(robot).compose("mug")
+    spec.delete(spec.geom("mug_visual"))
+    without_render_mesh = spec.compile()
+    mug = ours.body("mug").id
+    assert ours.body_mass[mug] == pytest.approx(without_render_mesh.body_mass[without_render_mesh.body("mug").id])
+    np.testing.assert_allclose(ours.body_inertia[mug], without_render_mesh.body_inertia[without_render_mesh.body("mug").id])
+    assert ours.body_mass[mug] == pytest.approx(0.438, abs=1e-3) and shipped.body_mass[mug] == pytest.approx(1.261, abs=1e-3)
+    others = np.arange(ours.nbody) != mug
+    np.testing.assert_array_equal(ours.body_mass[others], shipped.body_mass[others])
+    assert ours.ngeom == shipped.ngeom  # the render mesh still renders
+
+
+def test_runs_from_before_object_mass_keep_their_heavy_objects():
+    """A committed run whose physics predates object_mass reads back as what it ran: the render mesh's mass."""
+    import json
+    from pathlib import Path
+
+    from myodex.rl.config import TrainConfig
+
+    stored = json.loads((Path(__file__).parents[1] / "docs/results/learning/shaped-grasp-arm-mug-drink3-s0/config.json").read_text())
+    assert "object_mass" not in stored["env"]["physics"]
+    assert TrainConfig.from_dict(stored).env.physics == PhysicsConfig(object_mass="myosuite")
+    assert override(EnvConfig(), {"object_mass": "myosuite"}).physics.object_mass == "myosuite"
+    with pytest.raises(ValueError, match="object_mass must be one of"):
+        PhysicsConfig(object_mass="hollow")
 
 
 def test_hull_cap_only_touches_the_objects_collision_meshes():

@@ -328,7 +328,7 @@ def test_recipes_resolve_list_and_are_recorded(tmp_path, capsys):
 
     assert get_recipe("paper").env_config() == EnvConfig() and get_recipe("paper").ppo_config() == PPOConfig()
     exact = get_recipe("paper-myosuite").env_config()
-    assert (exact.physics.arm_dynamics, exact.physics.contact_model, exact.physics.object_collision) == ("myosuite",) * 3
+    assert exact.physics == PhysicsConfig.myosuite()
     assert exact.pregrasp == "shipped"
     shaped = get_recipe("shaped-harder")
     assert shaped.env_config().reference_init == 0.5 and shaped.ppo_config().n_epochs == 10

@@ -1,6 +1,6 @@
 """Physics variants of the MyoHand scene, applied to the composed model before it is compiled.
 
-myosuite ships three defects that matter for grasping and lifting (docs/environment.md, "Physics",
+myosuite ships four defects that matter for grasping and lifting (docs/environment.md, "Physics",
 has the measurements behind every default here):
 
 - ``arm_dynamics``: the arm chain hangs below ``full_body``, whose only geom is the visual body mesh;
@@ -19,7 +19,13 @@ has the measurements behind every default here):
   the friction constraints 10x stiffer than the normal ones; ``"elliptic"`` holds better at about twice
   the simulation cost; ``"myosuite"`` is as shipped.
 
-``"myosuite"`` for all three (``PhysicsConfig.myosuite()``) reproduces the paper's scene exactly.
+- ``object_mass``: each object's mass and inertia sum its visual mesh (MuJoCo's default density, 1000
+  kg/m^3, over the mesh's volume) and its convex decomposition (density 1250, myosuite's collision class),
+  so the object weighs its shape twice: the mug 1.261 kg, of which 0.823 kg is the render mesh.
+  ``"collision"`` makes the visual geom massless where a decomposition exists (the mug 0.438 kg);
+  ``"myosuite"`` is as shipped.
+
+``"myosuite"`` for all four (``PhysicsConfig.myosuite()``) reproduces the paper's scene exactly.
 
 The same options apply to the Adroit scene (``load_model(..., robot="adroit")``): ``compensated`` is
 TCDM's gravity compensation of the robot (``"myosuite"``: as gymnasium-robotics ships it, none), the
@@ -63,6 +69,7 @@ CONTACT_MODELS: dict[str, ContactParams | None] = {
 
 ArmDynamics = Literal["compensated", "myosuite"]
 ObjectCollision = Literal["contact", "myosuite"]
+ObjectMass = Literal["collision", "myosuite"]
 AdroitArm = Literal["tcdm", "stiff"]
 
 
@@ -73,6 +80,7 @@ class PhysicsConfig:
     arm_dynamics: ArmDynamics = "compensated"
     contact_model: str = "impratio10"  # a key of CONTACT_MODELS
     object_collision: ObjectCollision = "contact"
+    object_mass: ObjectMass = "collision"  # the object's mass from its collision geoms only (not its render mesh)
     max_hull_vertices: int = 0  # >0: cap the convex hulls of the object's collision meshes (MuJoCo maxhullvert)
     adroit_arm: AdroitArm = "tcdm"  # the Adroit's arm servos: TCDM's, or stiffer ones that follow a moving target
 
@@ -80,7 +88,8 @@ class PhysicsConfig:
         if self.max_hull_vertices and self.max_hull_vertices < 4:
             raise ValueError("max_hull_vertices must be 0 (no cap) or at least 4")
         for name, options in (("arm_dynamics", ArmDynamics.__args__), ("contact_model", tuple(CONTACT_MODELS)),
-                              ("object_collision", ObjectCollision.__args__), ("adroit_arm", AdroitArm.__args__)):
+                              ("object_collision", ObjectCollision.__args__), ("object_mass", ObjectMass.__args__),
+                              ("adroit_arm", AdroitArm.__args__)):
             value = getattr(self, name)
             if value not in options:
                 raise ValueError(f"{name} must be one of {list(options)}, got {value!r}")
@@ -88,7 +97,7 @@ class PhysicsConfig:
     @classmethod
     def myosuite(cls) -> "PhysicsConfig":
         """The scene exactly as myosuite 2.12.2 ships it (the paper's setup)."""
-        return cls(arm_dynamics="myosuite", contact_model="myosuite", object_collision="myosuite")
+        return cls(arm_dynamics="myosuite", contact_model="myosuite", object_collision="myosuite", object_mass="myosuite")
 
 
 @functools.cache
@@ -98,6 +107,8 @@ def load_model(object_name: str, physics: PhysicsConfig = PhysicsConfig(), robot
     spec = hand.compose(object_name)
     if physics.arm_dynamics == "compensated":
         hand.compensate_gravity(spec)
+    if physics.object_mass == "collision":
+        _weigh_decomposition_only(spec, object_name)
     if physics.object_collision == "contact":
         _collide_through_decomposition(spec, object_name)
     if physics.max_hull_vertices:
@@ -147,12 +158,23 @@ def _collides(geom) -> bool:
     return bool(geom.contype or geom.conaffinity)
 
 
-def _collide_through_decomposition(spec: mujoco.MjSpec, object_name: str) -> None:
+def _visual_and_decomposition(spec: mujoco.MjSpec, object_name: str) -> tuple:
+    """The object's render geom and its convex decomposition (the other geoms that collide)."""
     visual = spec.geom(f"{object_name}_visual")
-    decomposition = [g for g in _object_geoms(spec, object_name) if g is not visual and _collides(g)]
+    return visual, [g for g in _object_geoms(spec, object_name) if g is not visual and _collides(g)]
+
+
+def _collide_through_decomposition(spec: mujoco.MjSpec, object_name: str) -> None:
+    visual, decomposition = _visual_and_decomposition(spec, object_name)
     if decomposition:  # otherwise the visual mesh is the object's only collision shape and stays
         visual.contype = 0
         visual.conaffinity = 0
+
+
+def _weigh_decomposition_only(spec: mujoco.MjSpec, object_name: str) -> None:
+    visual, decomposition = _visual_and_decomposition(spec, object_name)
+    if decomposition:  # otherwise the visual mesh is the object's only solid and keeps its mass
+        visual.density = 0.0
 
 
 def _cap_hulls(spec: mujoco.MjSpec, object_name: str, vertices: int) -> None:

@@ -220,7 +220,9 @@ class TrainConfig:
         env = dict(data.pop("env", {}))
         env["reward"] = from_fields(RewardConfig, env.get("reward", {}))
         # Runs that predate the physics options ran on the scene exactly as myosuite ships it.
-        env["physics"] = from_fields(PhysicsConfig, env.get("physics", dataclasses.asdict(PhysicsConfig.myosuite())))
+        physics = env.get("physics", dataclasses.asdict(PhysicsConfig.myosuite()))
+        # and those that predate object_mass weighed the objects' render meshes too.
+        env["physics"] = from_fields(PhysicsConfig, {"object_mass": "myosuite", **physics})
         env.setdefault("pregrasp", "shipped")  # and started from the shipped pre-grasps
         data["env"] = from_fields(EnvConfig, env)
         data["ppo"] = from_fields(PPOConfig, data.get("ppo", {}))

@@ -15,7 +15,8 @@ from myodex.env.config import EnvConfig
 from myodex.overrides import apply_overrides
 from myodex.rl.config import OffPolicyConfig, PPOConfig, TrainConfig, budget_iterations
 
-MYOSUITE_SCENE = ("arm_dynamics=myosuite", "contact_model=myosuite", "object_collision=myosuite", "pregrasp=shipped")
+MYOSUITE_SCENE = ("arm_dynamics=myosuite", "contact_model=myosuite", "object_collision=myosuite", "object_mass=myosuite",
+                  "pregrasp=shipped")
 
 
 @dataclass(frozen=True)
