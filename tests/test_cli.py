@@ -50,6 +50,11 @@ def test_play_trace_follows_the_reference_step_by_step_and_names_the_missed_step
     heights = np.array([[float(r["object_height_cm"]), float(r["target_height_cm"])] for r in rows])
     np.testing.assert_allclose(heights[:, 0], heights[:, 1], atol=0.01)
     assert heights[:, 1].max() > 5  # the duck goes up along its reference
+    # in the hand since the duck is first 2 cm up: blank before; the demonstration holds it within 15 degrees
+    first_lifted = next(i for i, h in enumerate(heights[:, 0]) if h >= 2.0)
+    assert all(r["in_hand_rotation_deg"] == "" for r in rows[:first_lifted])
+    turned = np.array([float(r["in_hand_rotation_deg"]) for r in rows[first_lifted:]])
+    assert turned[0] == 0.0 and 1.0 < turned.max() < 15.0
     code, out, _ = _run(capsys, "play", "duck-lift", "--trace", str(path))
     rows = list(csv.DictReader(path.open()))
     lifted = [int(r["step"]) for r in rows if float(r["target_height_cm"]) > 2]

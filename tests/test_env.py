@@ -770,6 +770,30 @@ def test_grasp_arm_action_reaches_the_synthesised_grasp_arm_while_the_object_res
         EnvConfig(arm_action="grasp", reference_init=0.5)
 
 
+def test_the_object_in_hand_turns_with_the_object_not_with_the_arm():
+    """object_in_hand: the object's orientation in the wrist body's frame. Turning the arm and the object by the
+    same angle about the same axis leaves it; turning either one alone turns it by that angle."""
+    from myodex.rotations import angle_between
+
+    batch = TrackingBatch([get_task("duck-lift")], EnvConfig(num_threads=1), seed=0)
+    arm_z, object_z = 5, batch.robot.robot_dofs + 5  # the last arm hinge and the last object hinge: both about z
+    start = batch.backend.qpos[0].copy()
+    start[3:6] = 0.0
+    start[batch.robot.robot_dofs + 3:batch.robot.robot_dofs + 6] = 0.0  # both frames unrotated: z is the world's
+
+    def in_hand(arm_turn: float, object_turn: float) -> np.ndarray:
+        qpos = start.copy()
+        qpos[arm_z] += arm_turn
+        qpos[object_z] += object_turn
+        batch.backend.set_state(np.array([0]), qpos[None])
+        return batch.object_in_hand()
+
+    untouched = in_hand(0.0, 0.0)
+    np.testing.assert_allclose(angle_between(in_hand(0.7, 0.7), untouched), 0.0, atol=1e-9)
+    np.testing.assert_allclose(angle_between(in_hand(0.0, 0.7), untouched), 0.7, atol=1e-9)
+    np.testing.assert_allclose(angle_between(in_hand(0.7, 0.0), untouched), 0.7, atol=1e-9)
+
+
 def test_the_velocity_feedforward_leads_the_arm_path_by_the_servo_lag_and_the_servoed_arm_keeps_up():
     """arm_feedforward="velocity": action 0's shoulder targets are the path plus tau times its velocity, tau the
     servo's (kv + joint damping) / kp; driven at action 0 the arm then stays several times closer to the path."""

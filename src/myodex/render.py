@@ -82,9 +82,12 @@ def record_episode(batch, step, renderer: EpisodeRenderer | None = None
                    ) -> tuple[dict, list[np.ndarray], list[dict]]:
     """Run environment 0 of ``batch`` for one episode, ``step(observation) -> StepResult`` advancing
     it; returns the episode's metrics, with a renderer one frame per step (target as a ghost), and the
-    per-step trace (``trace_row``): where along the reference the episode scored and where it did not."""
+    per-step trace (``trace_row``): where along the reference the episode scored and where it did not, and
+    from the first step the object is ``reward.lift_height`` up, how far it has turned in the hand since
+    (``in_hand_rotation_deg``, blank before)."""
     frames: list[np.ndarray] = []
     trace: list[dict] = []
+    lifted_in_hand = None  # the object's orientation in the hand when it was first lifted
 
     def snapshot():
         if renderer is not None:
@@ -93,7 +96,13 @@ def record_episode(batch, step, renderer: EpisodeRenderer | None = None
 
     snapshot()
     for done in rollout(batch, step):
-        trace.append(trace_row(int(batch.step_count[0]), done.result, batch.config.success_distance))
+        row = trace_row(int(batch.step_count[0]), done.result, batch.config.success_distance)
+        in_hand = batch.object_in_hand()[:1]
+        if lifted_in_hand is None and done.result.object_height[0] >= batch.config.reward.lift_height:
+            lifted_in_hand = in_hand
+        row["in_hand_rotation_deg"] = ("" if lifted_in_hand is None else
+                                       round(float(np.degrees(rotations.angle_between(in_hand, lifted_in_hand)[0])), 2))
+        trace.append(row)
         snapshot()
         if 0 in done.ended:  # the batch is reset only when the next step is asked for
             break

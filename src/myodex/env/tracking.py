@@ -482,6 +482,14 @@ class TrackingBatch:
             geometry.target_pos, geometry.target_quat, self.step_count, self._muscle_activation(),
         )
 
+    def object_in_hand(self) -> np.ndarray:
+        """(N, 4) the object's orientation in the frame of the robot's wrist body (``Robot.wrist_body``, beyond
+        the wrist joints): it stays put while the grasp holds the object still in the hand, whatever the arm
+        and the wrist do, so its change separates a slip from a hand that turns away."""
+        _, hand = self._wrist.pose(self.backend.qpos)
+        _, held = self._object.pose(self.backend.qpos)
+        return rotations.from_matrix(np.swapaxes(hand, 1, 2) @ held)
+
     def on_table(self) -> np.ndarray:
         """(N,) bool: the object touches the table (at the last 2 ms step; False after a reset and in
         kinematic playback, which simulate nothing)."""
