@@ -44,10 +44,11 @@ def measure_track_env(task: str, seconds: float, seed: int = 0) -> float:
 
 PHYSICS_SETTINGS = {
     "myosuite": PhysicsConfig.myosuite(),
-    "arm compensated": PhysicsConfig(contact_model="myosuite", object_collision="myosuite"),
-    "collision contact": PhysicsConfig(arm_dynamics="myosuite", contact_model="myosuite"),
-    "arm + collision": PhysicsConfig(contact_model="myosuite"),
-    "default (+ impratio10)": PhysicsConfig(),
+    "arm compensated": PhysicsConfig(contact_model="myosuite", object_collision="myosuite", object_mass="myosuite"),
+    "collision contact": PhysicsConfig(arm_dynamics="myosuite", contact_model="myosuite", object_mass="myosuite"),
+    "arm + collision": PhysicsConfig(contact_model="myosuite", object_mass="myosuite"),
+    "arm + collision + impratio10": PhysicsConfig(object_mass="myosuite"),
+    "default (+ collision mass)": PhysicsConfig(),
     "arm + collision + friction2": PhysicsConfig(contact_model="friction2"),
     "arm + collision + elliptic": PhysicsConfig(contact_model="elliptic"),
 }

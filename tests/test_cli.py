@@ -60,6 +60,7 @@ def test_play_trace_follows_the_reference_step_by_step_and_names_the_missed_step
     lifted = [int(r["step"]) for r in rows if float(r["target_height_cm"]) > 2]
     assert code == 0 and all(r["within"] == "False" for r in rows if int(r["step"]) in lifted[5:])
     assert all(float(r["object_height_cm"]) < 2 for r in rows)
+    assert all(r["in_hand_rotation_deg"] == "" for r in rows)  # never lifted: nothing held to turn
     runs = missed_steps([{"step": int(r["step"]), "within": r["within"] == "True"} for r in rows])
     assert runs and f"steps {runs[0][0]}-{runs[0][1]}" in out
     assert missed_steps([{"step": s, "within": s in (3, 4, 7)} for s in range(1, 10)]) == [(1, 2), (5, 6), (8, 9)]

@@ -772,7 +772,7 @@ def test_grasp_arm_action_reaches_the_synthesised_grasp_arm_while_the_object_res
 
 def test_the_object_in_hand_turns_with_the_object_not_with_the_arm():
     """object_in_hand: the object's orientation in the wrist body's frame. Turning the arm and the object by the
-    same angle about the same axis leaves it; turning either one alone turns it by that angle."""
+    same angle about the same axis leaves it; turning either one alone, or the wrist, turns it by that angle."""
     from myodex.rotations import angle_between
 
     batch = TrackingBatch([get_task("duck-lift")], EnvConfig(num_threads=1), seed=0)
@@ -781,10 +781,13 @@ def test_the_object_in_hand_turns_with_the_object_not_with_the_arm():
     start[3:6] = 0.0
     start[batch.robot.robot_dofs + 3:batch.robot.robot_dofs + 6] = 0.0  # both frames unrotated: z is the world's
 
-    def in_hand(arm_turn: float, object_turn: float) -> np.ndarray:
+    flexion = batch.backend.models[0].joint("flexion").qposadr[0]
+
+    def in_hand(arm_turn: float, object_turn: float, wrist_turn: float = 0.0) -> np.ndarray:
         qpos = start.copy()
         qpos[arm_z] += arm_turn
         qpos[object_z] += object_turn
+        qpos[flexion] += wrist_turn
         batch.backend.set_state(np.array([0]), qpos[None])
         return batch.object_in_hand()
 
@@ -792,6 +795,7 @@ def test_the_object_in_hand_turns_with_the_object_not_with_the_arm():
     np.testing.assert_allclose(angle_between(in_hand(0.7, 0.7), untouched), 0.0, atol=1e-9)
     np.testing.assert_allclose(angle_between(in_hand(0.0, 0.7), untouched), 0.7, atol=1e-9)
     np.testing.assert_allclose(angle_between(in_hand(0.7, 0.0), untouched), 0.7, atol=1e-9)
+    np.testing.assert_allclose(angle_between(in_hand(0.0, 0.0, wrist_turn=0.3), untouched), 0.3, atol=1e-9)
 
 
 def test_the_velocity_feedforward_leads_the_arm_path_by_the_servo_lag_and_the_servoed_arm_keeps_up():

@@ -1,5 +1,8 @@
 """The physics variants: myosuite's scene kept exactly, and the fixes that let the arm hold and lift the hand."""
 
+import json
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -10,6 +13,7 @@ from myodex.env import ACTION_SIZE, EnvConfig, TrackingBatch
 from myodex.physics import PhysicsConfig
 from myodex.robots import get_robot
 from myodex.overrides import apply_overrides, override
+from myodex.rl.config import TrainConfig
 from myodex.tasks import resolve_tasks
 
 SHIPPED = PhysicsConfig.myosuite()
@@ -144,19 +148,15 @@ def test_object_mass_comes_from_the_collision_geoms_alone(robot):
     mug = ours.body("mug").id
     assert ours.body_mass[mug] == pytest.approx(without_render_mesh.body_mass[without_render_mesh.body("mug").id])
     np.testing.assert_allclose(ours.body_inertia[mug], without_render_mesh.body_inertia[without_render_mesh.body("mug").id])
+    np.testing.assert_allclose(ours.body_ipos[mug], without_render_mesh.body_ipos[without_render_mesh.body("mug").id])
     assert ours.body_mass[mug] == pytest.approx(0.438, abs=1e-3) and shipped.body_mass[mug] == pytest.approx(1.261, abs=1e-3)
     others = np.arange(ours.nbody) != mug
     np.testing.assert_array_equal(ours.body_mass[others], shipped.body_mass[others])
-    assert ours.ngeom == shipped.ngeom  # the render mesh still renders
+    assert ours.geom_rgba[ours.geom("mug_visual").id, 3] > 0  # the render mesh is still there and drawn
 
 
 def test_runs_from_before_object_mass_keep_their_heavy_objects():
     """A committed run whose physics predates object_mass reads back as what it ran: the render mesh's mass."""
-    import json
-    from pathlib import Path
-
-    from myodex.rl.config import TrainConfig
-
     stored = json.loads((Path(__file__).parents[1] / "docs/results/learning/shaped-grasp-arm-mug-drink3-s0/config.json").read_text())
     assert "object_mass" not in stored["env"]["physics"]
     assert TrainConfig.from_dict(stored).env.physics == PhysicsConfig(object_mass="myosuite")

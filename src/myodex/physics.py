@@ -20,8 +20,9 @@ has the measurements behind every default here):
   the simulation cost; ``"myosuite"`` is as shipped.
 
 - ``object_mass``: each object's mass and inertia sum its visual mesh (MuJoCo's default density, 1000
-  kg/m^3, over the mesh's volume) and its convex decomposition (density 1250, myosuite's collision class),
-  so the object weighs its shape twice: the mug 1.261 kg, of which 0.823 kg is the render mesh.
+  kg/m^3, over the volume its default "legacy" mesh inertia computes) and its convex decomposition (density
+  1250, myosuite's collision class), so the object weighs its shape twice: the mug 1.261 kg, of which 0.823 kg
+  is the render mesh.
   ``"collision"`` makes the visual geom massless where a decomposition exists (the mug 0.438 kg);
   ``"myosuite"`` is as shipped.
 
@@ -158,7 +159,7 @@ def _collides(geom) -> bool:
     return bool(geom.contype or geom.conaffinity)
 
 
-def _visual_and_decomposition(spec: mujoco.MjSpec, object_name: str) -> tuple:
+def _visual_and_decomposition(spec: mujoco.MjSpec, object_name: str) -> tuple[mujoco.MjsGeom, list[mujoco.MjsGeom]]:
     """The object's render geom and its convex decomposition (the other geoms that collide)."""
     visual = spec.geom(f"{object_name}_visual")
     return visual, [g for g in _object_geoms(spec, object_name) if g is not visual and _collides(g)]
@@ -172,6 +173,8 @@ def _collide_through_decomposition(spec: mujoco.MjSpec, object_name: str) -> Non
 
 
 def _weigh_decomposition_only(spec: mujoco.MjSpec, object_name: str) -> None:
+    """Density 0 on the render mesh: MuJoCo then gives it neither mass nor inertia, and the body's come from
+    the decomposition alone (it still renders)."""
     visual, decomposition = _visual_and_decomposition(spec, object_name)
     if decomposition:  # otherwise the visual mesh is the object's only solid and keeps its mass
         visual.density = 0.0
