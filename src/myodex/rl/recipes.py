@@ -8,15 +8,18 @@ user's own ``--env`` / ``--ppo`` options apply on top. ``docs/learning.md`` has 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any, Sequence
 
 from myodex.env.config import EnvConfig
 from myodex.overrides import apply_overrides
+from myodex.physics import PhysicsConfig
 from myodex.rl.config import OffPolicyConfig, PPOConfig, TrainConfig, budget_iterations
 
-MYOSUITE_SCENE = ("arm_dynamics=myosuite", "contact_model=myosuite", "object_collision=myosuite", "object_mass=myosuite",
-                  "pregrasp=shipped")
+# The paper's scene: every physics option where PhysicsConfig.myosuite() differs from the defaults, shipped pre-grasps
+# (derived, so a new physics option cannot be left out of it).
+MYOSUITE_SCENE = tuple(f"{name}={value}" for name, value in asdict(PhysicsConfig.myosuite()).items()
+                       if value != getattr(PhysicsConfig(), name)) + ("pregrasp=shipped",)
 
 
 @dataclass(frozen=True)
