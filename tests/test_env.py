@@ -828,3 +828,35 @@ def test_the_velocity_feedforward_leads_the_arm_path_by_the_servo_lag_and_the_se
         EnvConfig(arm_feedforward="velocity")
     with pytest.raises(ValueError, match="arm_feedforward must be"):
         EnvConfig(arm_action="grasp", arm_feedforward="acceleration")
+
+
+def test_substeps_set_the_mujoco_timestep():
+    """substeps=5 steps MuJoCo at 4 ms, still 20 ms per policy step, on its own model copies: the default shares
+    the loaded 2 ms scene, which stays untouched."""
+    from myodex import physics
+
+    shared = physics.load_model("duck", EnvConfig().physics, "myohand")
+    default = TrackingBatch([get_task("duck-lift")], EnvConfig(num_threads=1))
+    coarse = TrackingBatch([get_task("duck-lift")], EnvConfig(num_threads=1, substeps=5))
+    assert default.backend.models[0] is shared and default.backend.timestep == shared.opt.timestep == 0.002
+    assert coarse.backend.models[0] is not shared and coarse.backend.timestep == pytest.approx(0.004)
+    for batch in (default, coarse):
+        batch.reset(np.arange(1))
+        batch.step(np.zeros((1, batch.action_size)))
+        assert batch.backend.time[0] == pytest.approx(CONTROL_DT)
+    for bad in (0, 2.5):
+        with pytest.raises(ValueError, match="substeps"):
+            EnvConfig(substeps=bad)
+
+
+def test_shipped_expert_lifts_the_duck_at_a_4ms_timestep():
+    """The duck-lift expert, trained at 2 ms, still lifts and tracks the duck at 4 ms (measured: S 1.000, 9.0 cm;
+    benchmarks/timestep.py)."""
+    import dataclasses
+
+    from myodex.rl.evaluation import evaluate
+
+    policy = myodex.load_prior("duck-lift-expert")
+    config = dataclasses.replace(policy.train_config.env, substeps=5, num_threads=1)
+    row = evaluate(policy, [get_task("duck-lift")], episodes=1, modes=("deterministic",), env_config=config)[0]
+    assert row["success"] >= 0.9 and row["max_lift"] > 0.08

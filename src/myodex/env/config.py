@@ -134,12 +134,18 @@ class EnvConfig:
     object_weight_samples: int = 0
     object_position_noise: float = 0.0  # m, std of Gaussian noise on the *observed* object position
     num_threads: int | None = None  # physics threads; default: the cores this process may use
-    substeps: int = 10  # 2 ms MuJoCo steps per 20 ms policy step
+    # MuJoCo steps per 20 ms policy step; the MuJoCo timestep is 20 ms / substeps (10: the scene's own 2 ms).
+    # 5 (4 ms) runs the simulation ~1.9x faster with the trained policies' scores unchanged within a few
+    # hundredths (benchmarks/timestep.py; docs/environment.md, "Timestep").
+    substeps: int = 10
     # Position-controlled robots (Adroit): "pregrasp": piecewise linear, -1 -> ctrlrange low, 0 -> the
     # pre-grasp joint target, 1 -> ctrlrange high; "tcdm": TCDM's map, mid-range + a * half the ctrlrange.
     position_action: Literal["pregrasp", "tcdm"] = "pregrasp"
 
     def __post_init__(self):
+        if not isinstance(self.substeps, int) or self.substeps < 1:
+            raise ValueError(f"substeps is the number of MuJoCo steps per 20 ms policy step (an integer >= 1), "
+                             f"got {self.substeps!r}")
         if self.robot not in ROBOTS:
             raise ValueError(f"robot must be one of {sorted(ROBOTS)}, got {self.robot!r}")
         if self.position_action not in ("pregrasp", "tcdm"):
