@@ -1,6 +1,7 @@
 """The learning study: recipes x tasks x seeds at a sample budget, then a summary of what each learned.
 
-Every run is a ``myodex train --recipe R --tasks T --seed S --samples N`` in ``RUN_ROOT/<recipe>-<task>-s<seed>``,
+Every run is a ``myodex train --recipe R --tasks T --seed S --samples N [--env KEY=VALUE ...]`` in
+``RUN_ROOT/<recipe>-<task>-s<seed>`` (``--name`` changes the pattern),
 run through the experiment runner (idempotent: finished runs are skipped, interrupted ones resume from
 their last checkpoint, so the same command continues a study on a fresh machine). ``--summary-only``
 skips training. The summary (Markdown table + curves of deterministic S and max lift over samples and
@@ -8,7 +9,13 @@ over wall time) goes to ``--out`` (default: RUN_ROOT/summary.md); nothing is wri
 unless ``--out`` points there.
 
     python benchmarks/learning.py --recipes paper,shaped --tasks duck-lift,mug-drink3 --seeds 0 \\
-        --samples 300000 --run-root runs/study --workers 2 [--summary-only] [--out FILE]
+        --samples 300000 --run-root runs/study --workers 2 [--env KEY=VALUE ...] [--name PATTERN] [--summary-only] [--out FILE]
+
+The seventeenth session's runs on the corrected masses at a 4 ms step, for example:
+
+    python benchmarks/learning.py --recipes shaped-grasp-arm-annealed --tasks duck-lift,stamp-stamp1,cup-drink1 \\
+        --samples 2500000 --env num_threads=1 --env substeps=5 --name "collision-mass-annealed-4ms-{task}-s{seed}" \\
+        --run-root docs/results/learning --summary-only
 """
 
 from __future__ import annotations
@@ -29,22 +36,25 @@ SOLVED = 0.8  # deterministic S
 MILESTONES = (100_000, 300_000, 500_000, 1_000_000, 2_500_000)  # samples at which S is reported
 
 
-def run_name(recipe: str, task: str, seed: int) -> str:
-    return f"{recipe}-{task}-s{seed}"
+NAME = "{recipe}-{task}-s{seed}"  # run directory under RUN_ROOT
 
 
-def plan(recipes, tasks, seeds, samples: int, eval_every: int) -> Plan:
+def run_name(recipe: str, task: str, seed: int, pattern: str = NAME) -> str:
+    return pattern.format(recipe=recipe, task=task, seed=seed)
+
+
+def plan(recipes, tasks, seeds, samples: int, eval_every: int, env=(), pattern: str = NAME) -> Plan:
     runs = Plan(spec="learning", scale=1.0, tasks=list(tasks))
     for recipe in recipes:
         for task in tasks:
             for seed in seeds:
                 config = get_recipe(recipe).train_config(task, samples=samples, seed=seed, eval_every=eval_every,
-                                                         checkpoint_every=eval_every, eval_episodes=5)
-                runs.add(Run(run_name(recipe, task, seed), TrainJob(config)))
+                                                         checkpoint_every=eval_every, eval_episodes=5, env=env)
+                runs.add(Run(run_name(recipe, task, seed, pattern), TrainJob(config)))
     return runs
 
 
-def summarise(root: Path, recipes, tasks, seeds) -> tuple[list[dict], list[str]]:
+def summarise(root: Path, recipes, tasks, seeds, pattern: str = NAME) -> tuple[list[dict], list[str]]:
     rows, lines = [], []
     lines += ["| recipe | task | seed | samples | wall (min) | samples to S>=0.8 | minutes to S>=0.8 | "
               + " | ".join(f"S @ {m / 1e6:g}M" for m in MILESTONES) + " | best S | max lift @ best (cm) | lifted S @ best | final S | final stochastic S / max lift (cm) / steps off table / lifted S |",
@@ -52,7 +62,7 @@ def summarise(root: Path, recipes, tasks, seeds) -> tuple[list[dict], list[str]]
     for recipe in recipes:
         for task in tasks:
             for seed in seeds:
-                path = root / run_name(recipe, task, seed)
+                path = root / run_name(recipe, task, seed, pattern)
                 rows_all = RunDirectory(path).read_metrics() if path.exists() else []
                 det = [r for r in rows_all if r["mode"] == "deterministic"]
                 stoch = [r for r in rows_all if r["mode"] == "stochastic"]
@@ -111,6 +121,9 @@ def main() -> None:
     parser.add_argument("--eval-every", type=int, default=10, help="iterations between evaluations")
     parser.add_argument("--run-root", default="runs/study")
     parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
+                        help="EnvConfig override on top of every recipe (repeatable), as on myodex train")
+    parser.add_argument("--name", default=NAME, help=f"run directory pattern (default {NAME!r})")
     parser.add_argument("--summary-only", action="store_true")
     parser.add_argument("--out", help="summary Markdown (default: RUN_ROOT/summary.md; curves beside it)")
     args = parser.parse_args()
@@ -119,8 +132,8 @@ def main() -> None:
     seeds = [int(s) for s in args.seeds.split(",")]
     root = Path(args.run_root)
     if not args.summary_only:
-        run_plan(plan(recipes, tasks, seeds, args.samples, args.eval_every), root, workers=args.workers)
-    rows, lines = summarise(root, recipes, tasks, seeds)
+        run_plan(plan(recipes, tasks, seeds, args.samples, args.eval_every, args.env, args.name), root, workers=args.workers)
+    rows, lines = summarise(root, recipes, tasks, seeds, args.name)
     out = Path(args.out) if args.out else root / "summary.md"
     out.parent.mkdir(parents=True, exist_ok=True)
     figure = plot(rows, out.with_suffix(".png")) if rows else None

@@ -176,3 +176,25 @@ def test_a_launcher_error_fails_that_run_with_its_message(tmp_path, monkeypatch)
     plan = Plan("custom", 1.0, [], runs=[Run("a", _tiny_train_job())])
     assert run_plan(plan, tmp_path, log=messages.append) == {"a": "failed"}
     assert any("launcher error: OSError: no such interpreter" in m for m in messages)
+
+
+def test_learning_study_plans_runs_with_env_overrides_and_a_name_pattern():
+    """benchmarks/learning.py: --env reaches every run's config on top of the recipe, --name names the runs, and the
+    plan of a committed run is exactly its config, so the study command resumes it."""
+    import importlib.util
+    from pathlib import Path
+
+    from myodex.rl.config import TrainConfig
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("learning_study", root / "benchmarks" / "learning.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    plan = study.plan(["shaped-grasp-arm-annealed"], ["duck-lift", "stamp-stamp1"], [0], 2_500_000, 10,
+                      ["num_threads=1", "substeps=5"], "collision-mass-annealed-4ms-{task}-s{seed}")
+    assert [r.name for r in plan.runs] == ["collision-mass-annealed-4ms-duck-lift-s0", "collision-mass-annealed-4ms-stamp-stamp1-s0"]
+    assert all(r.job.config.env.substeps == 5 and r.job.config.recipe == "shaped-grasp-arm-annealed" for r in plan.runs)
+    record = root / "docs/results/learning/collision-mass-annealed-4ms-duck-lift-s0/config.json"
+    assert plan.runs[0].job.config == TrainConfig.from_dict(json.loads(record.read_text()))
+    default = study.plan(["paper"], ["duck-lift"], [1], 100_000, 10)
+    assert default.runs[0].name == "paper-duck-lift-s1" and default.runs[0].job.config.env.substeps == 10
