@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -33,14 +32,14 @@ from myodex.tasks import CONTROL_DT, resolve_tasks
 
 def random_action_rates(tasks, substeps: list[int], robot: str, steps: int, repeats: int, seed: int = 0) -> list[dict]:
     batches = {s: TrackingBatch(tasks, EnvConfig(robot=robot, substeps=s, num_threads=1), seed=seed) for s in substeps}
-    actions = np.random.default_rng(seed).uniform(-1, 1, (steps, len(tasks), batches[substeps[0]].action_size))
+    actions = np.random.default_rng(seed).uniform(-1, 1, (steps, len(tasks), batches[substeps[0]].action_size)).astype(np.float32)
     totals = {s: {"seconds": 0.0, "physics_failures": 0, "terminations": 0} for s in substeps}
     for _ in range(repeats):
         for s, batch in batches.items():
             batch.reseed(seed)
             batch.reset(np.arange(batch.num_envs))
             start = time.perf_counter()
-            for action in actions.astype(np.float32):
+            for action in actions:
                 result = batch.step(action)
                 totals[s]["physics_failures"] += int(result.physics_failure.sum())
                 totals[s]["terminations"] += int(result.terminated.sum())
@@ -62,14 +61,6 @@ def scripted_lifts(tasks, substeps: list[int], robot: str) -> list[dict]:
     return rows
 
 
-def policy_label(source: str) -> str:
-    """RUN/iter_N for a checkpoint inside a run directory, else the name given."""
-    path = Path(source)
-    if path.suffix == ".zip" and path.parent.name == "checkpoints":
-        return f"{path.parent.parent.name}/{path.stem}"
-    return path.name
-
-
 def policy_scores(spec: str, substeps: list[int]) -> list[dict]:
     source, _, task = spec.partition("@")
     if not task:
@@ -79,7 +70,7 @@ def policy_scores(spec: str, substeps: list[int]) -> list[dict]:
     for s in substeps:
         config = dataclasses.replace(policy.train_config.env, substeps=s)
         row = evaluate(policy, resolve_tasks(task), episodes=1, modes=("deterministic",), env_config=config)[0]
-        rows.append({"policy": policy_label(source), "substeps": s, **row})
+        rows.append({"policy": policy.label, "substeps": s, **row})
     return rows
 
 

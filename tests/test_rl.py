@@ -164,6 +164,15 @@ def test_checkpoint_holds_policy_optimizer_and_normalisation(trained_run):
     assert policy.train_config == _tiny()
 
 
+def test_a_policy_is_labelled_by_its_run_and_iteration(trained_run):
+    """Synergy analysis and benchmarks name a checkpoint RUN@ITERATION; a shipped file by its own name."""
+    policy = TrainedPolicy.load(trained_run)
+    assert policy.label == f"{trained_run.name}@{policy.iteration}"
+    from myodex import load_prior
+
+    assert load_prior("duck-lift-expert").label == "duck-lift-expert@70"
+
+
 def test_incompatible_env_is_a_clear_error(trained_run):
     policy = TrainedPolicy.load(trained_run)
     with pytest.raises(ValueError, match="observes 110 floats"):

@@ -126,17 +126,17 @@ class TrackingBatch:
         self.action_size = self.robot.action_size
         models = [physics.load_model(task.object, self.config.physics, self.robot.name) for task in self.env_tasks]
         self._object_bodies: tuple[tuple[mujoco.MjModel, int], ...] = ()  # what set_object_weight changes
-        timestep = CONTROL_DT / self.config.substeps
-        if self.config.object_weight != 1.0 and min(m.ngravcomp for m in models) == 0:
+        lightened, timestep = self.config.object_weight != 1.0, CONTROL_DT / self.config.substeps
+        if lightened and min(m.ngravcomp for m in models) == 0:
             raise ValueError("object_weight < 1 lightens the object by gravity compensation, which MuJoCo "
                              "applies only in a scene compiled with some (arm_dynamics='compensated', the "
                              "default); use that or object_weight=1")
-        if self.config.object_weight != 1.0 or any(m.opt.timestep != timestep for m in models):
+        if lightened or any(m.opt.timestep != timestep for m in models):
             copies = {id(m): copy.deepcopy(m) for m in models}  # own copies: the loaded models are shared and read-only
             models = [copies[id(m)] for m in models]
             for model in copies.values():
                 model.opt.timestep = timestep
-        if self.config.object_weight != 1.0:  # each copy once, with its object's body
+        if lightened:  # each copy once, with its object's body
             self._object_bodies = tuple({id(m): (m, m.body(t.object).id) for m, t in zip(models, self.env_tasks)}.values())
         self.backend = RolloutBackend(models, self.config.num_threads)
         self.layout = ObservationLayout(tuple(self.config.target_lookahead), self.config.time_encoding_dims,

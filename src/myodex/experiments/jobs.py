@@ -173,8 +173,7 @@ class SynergyJob:
         policies = []
         for checkpoint in self.checkpoints:
             policy = TrainedPolicy.load(checkpoint)
-            run_name = policy.path.parent.parent.name if policy.path.parent.name == "checkpoints" else policy.path.stem
-            policies.append((f"{run_name}@{policy.iteration}", policy, resolve_tasks(self.tasks or policy.train_config.tasks)))
+            policies.append((policy.label, policy, resolve_tasks(self.tasks or policy.train_config.tasks)))
         result = analyse(policies, rollouts=self.rollouts, max_synergies=self.max_synergies,
                          similarity_synergies=self.similarity_synergies, seeds=self.seeds,
                          deterministic=self.deterministic)

@@ -39,6 +39,13 @@ class TrainedPolicy:
     def iteration(self) -> int:
         return int(self.header["iteration"])
 
+    @property
+    def label(self) -> str:
+        """``RUN@ITERATION`` for a checkpoint inside a run directory, else ``FILE@ITERATION`` (a shipped policy)."""
+        inside_run = self.path is not None and self.path.parent.name == "checkpoints"
+        name = self.path.parent.parent.name if inside_run else (self.path.stem if self.path else "policy")
+        return f"{name}@{self.iteration}"
+
     def distribution(self, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mean and standard deviation of the (unsquashed) Gaussian policy for a batch."""
         width = self.stats.mean.shape[-1]
