@@ -457,15 +457,43 @@ def test_exploration_schedule_caps_the_policy_std(tmp_path):
     assert log_std_ceiling(ppo, 1064, 1000) == pytest.approx(-2.3) and log_std_ceiling(ppo, 10_000, None) == -1.6
     with pytest.raises(ValueError, match="must not exceed log_std_init"):
         PPOConfig(final_log_std=0.0)
-    train(_tiny(iterations=4, eval_every=0, checkpoint_every=4, ppo=ppo), tmp_path, progress=False)
+    train(_tiny(tasks="mouse-lift", iterations=4, eval_every=0, checkpoint_every=4, ppo=ppo), tmp_path, progress=False)
     # the last rollout started at 192 samples (cap -3.0); the update after it may raise the std, but only by
     # what 2 epochs of 2 minibatches at lr 1e-5 can move it
     log_std = TrainedPolicy.load(tmp_path / "checkpoints" / "iter_4.zip").model.policy.log_std.detach().numpy()
     assert log_std.max() < -2.99
     free = tmp_path / "free"
-    train(_tiny(iterations=4, eval_every=0, checkpoint_every=4, ppo=dataclasses.replace(ppo, final_log_std=None)),
+    train(_tiny(tasks="mouse-lift", iterations=4, eval_every=0, checkpoint_every=4,
+                ppo=dataclasses.replace(ppo, final_log_std=None)),
           free, progress=False)
     assert TrainedPolicy.load(free / "checkpoints" / "iter_4.zip").model.policy.log_std.detach().numpy().min() > -1.6
+
+
+def test_schedules_count_each_tasks_samples_on_several_tasks(tmp_path):
+    from myodex.rl.policy import TrainedPolicy
+
+    two = _tiny(tasks="mouse-lift,duck-lift")
+    assert two.task_count == 2 and two.schedule_position(1000) == 500
+    assert dataclasses.replace(two, schedule_samples="run").schedule_position(1000) == 1000
+    with pytest.raises(ValueError, match="schedule_samples must be one of"):
+        _tiny(schedule_samples="episodes")
+    # a multi-task config with a schedule written before the option counted the run's samples; one task or
+    # no schedule: the same either way, read as the default (so such runs resume under today's plans)
+    scheduled = dataclasses.replace(two, env=dataclasses.replace(two.env, object_weight=0.2, object_weight_samples=10))
+    stored = {k: v for k, v in scheduled.to_dict().items() if k != "schedule_samples"}
+    assert TrainConfig.from_dict(stored).schedule_samples == "run"
+    assert TrainConfig.from_dict({**stored, "task_names": ["mouse-lift"]}).schedule_samples == "task"
+    unscheduled = {k: v for k, v in two.to_dict().items() if k != "schedule_samples"}
+    assert TrainConfig.from_dict(unscheduled).schedule_samples == "task"
+    # the exploration decay over 128 samples: the last of 4 rollouts starts at 192 samples of the run, 96 of
+    # each task, so the cap there is 3/4 of the way down (-2.65) per task and at the floor (-3.0) per run
+    ppo = PPOConfig(samples_per_iteration=64, batch_size=32, n_epochs=2, ent_coef=1.0,  # entropy pushes std up
+                    final_log_std=-3.0, log_std_decay_samples=128)
+    for unit, low, high in (("task", -2.66, -2.6), ("run", -3.01, -2.99)):
+        train(dataclasses.replace(two, iterations=4, eval_every=0, checkpoint_every=4, ppo=ppo, schedule_samples=unit),
+              tmp_path / unit, progress=False)
+        log_std = TrainedPolicy.load(tmp_path / unit / "checkpoints" / "iter_4.zip").model.policy.log_std.detach().numpy()
+        assert low < log_std.min() and log_std.max() < high, unit
 
 
 def test_exploration_decay_waits_for_stochastic_success(tmp_path):

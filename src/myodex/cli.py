@@ -216,7 +216,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     recipe = get_recipe(args.recipe or default_recipe(args.env))
     config = recipe.train_config(args.tasks, args.iterations, args.samples, args.env, args.ppo, args.off_policy,
                                  demonstrations=tuple(relative_to_root(p, args.run_dir) for p in args.demonstrations),
-                                 **_run_options(args))
+                                 schedule_samples=args.schedule_samples, **_run_options(args))
     return _run_job(TrainJob(config), args)
 
 
@@ -395,7 +395,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from myodex.experiments.jobs import EvalJob, SynergyJob
-    from myodex.rl.config import DistillConfig
+    from myodex.rl.config import SCHEDULE_UNITS, DistillConfig, TrainConfig
     from myodex.rl.recipes import DEFAULT_RECIPES
 
     recipe_defaults = ", ".join(f"{recipe} on the {robot}" for robot, recipe in DEFAULT_RECIPES.items())
@@ -458,6 +458,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--recipe", help=f"training recipe (default: {recipe_defaults}; `myodex recipes`)")
     train.add_argument("--demonstrations", action="append", default=[], metavar="PLAN",
                        help="a plan (myodex plan --out) to behaviour-clone the new policy to first (repeatable)")
+    train.add_argument("--schedule-samples", choices=SCHEDULE_UNITS, default=_defaults(TrainConfig)["schedule_samples"],
+                       help="what the recipe's curriculum and exploration schedules count on several tasks: each "
+                            "task's samples (task, default) or the run's (run)")
     train.set_defaults(func=_cmd_train)
 
     finetune = sub.add_parser("finetune", help="single-task PPO starting from a prior (policy, value, normalisation)")

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Iterable
 
 import numpy as np
@@ -85,6 +86,7 @@ class PPOConfig:
 ACTIVATIONS = ("tanh", "relu", "elu")
 # The learners: on-policy PPO (the paper's), off-policy SAC (stable-baselines3), TQC and CrossQ (sb3-contrib).
 ALGORITHMS = ("ppo", "sac", "tqc", "crossq")
+SCHEDULE_UNITS = ("task", "run")
 
 
 @dataclass(frozen=True)
@@ -164,10 +166,16 @@ class TrainConfig:
     env: EnvConfig = field(default_factory=EnvConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     off_policy: OffPolicyConfig = field(default_factory=OffPolicyConfig)
+    # What the recipes' sample schedules (the lift curriculum's object weight, the exploration decay) count:
+    # "task", the samples each task got (the run's / its number of tasks), so that a schedule measured on one
+    # task keeps its meaning on myodex14; "run", the run's own samples (multi-task runs before this option).
+    schedule_samples: str = "task"
 
     def __post_init__(self):
         if self.iterations < 1:
             raise ValueError("iterations must be >= 1")
+        if self.schedule_samples not in SCHEDULE_UNITS:
+            raise ValueError(f"schedule_samples must be one of {SCHEDULE_UNITS}, got {self.schedule_samples!r}")
         if self.ppo.samples_per_iteration % self.num_envs:
             divisors = [k for k in (8, 16, 32, 64, 128) if self.ppo.samples_per_iteration % k == 0]
             raise ValueError(
@@ -202,6 +210,16 @@ class TrainConfig:
         """The unit of budgets, evaluations and checkpoints, for every algorithm."""
         return self.ppo.samples_per_iteration
 
+    @cached_property
+    def task_count(self) -> int:
+        from myodex.tasks import resolve_tasks
+
+        return len(resolve_tasks(self.tasks))
+
+    def schedule_position(self, samples: int) -> int:
+        """Where the recipe's sample schedules stand after ``samples`` samples of this run."""
+        return samples if self.schedule_samples == "run" else samples // self.task_count
+
     @property
     def n_steps(self) -> int:
         return self.ppo.samples_per_iteration // self.num_envs
@@ -216,6 +234,7 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "TrainConfig":
+        data = {"schedule_samples": _schedule_unit_before_the_option(data), **data}
         data = {k: v for k, v in data.items() if k not in ("task_names", "myodex_version")}
         env = dict(data.pop("env", {}))
         env["reward"] = from_fields(RewardConfig, env.get("reward", {}))
@@ -228,6 +247,14 @@ class TrainConfig:
         data["ppo"] = from_fields(PPOConfig, data.get("ppo", {}))
         data["off_policy"] = from_fields(OffPolicyConfig, data.get("off_policy", {}))
         return from_fields(cls, data)
+
+
+def _schedule_unit_before_the_option(stored: dict[str, Any]) -> str:
+    """Multi-task runs that predate ``schedule_samples`` counted their sample schedules in the run's samples;
+    where a run has one task or no schedule, the unit changes nothing and reads as today's default."""
+    env, ppo = stored.get("env", {}), stored.get("ppo", {})
+    scheduled = env.get("object_weight_samples", 0) > 0 or ppo.get("final_log_std") is not None
+    return "run" if scheduled and len(stored.get("task_names", ())) > 1 else "task"
 
 
 def budget_iterations(iterations: int | None, samples: int | None, samples_per_iteration: int) -> int:

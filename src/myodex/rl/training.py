@@ -73,19 +73,20 @@ class _TrainingMonitor(BaseCallback):
         # each term's episode sum, so a run shows which incentive its return came from
         self.reward_keys = [f"reward/{term}" for term in config.env.reward.scales()]
         self.eval_success: float | None = None
-        self.decay_start: int | None = None  # set by train() from the run's evaluations
+        self.decay_start: int | None = None  # schedule position; set by train() from the run's evaluations
         self.refill_until = refill_until  # off-policy resume without its buffer: no updates before
 
     def _on_rollout_start(self) -> None:
         """Apply the exploration schedule before the rollout, so its log-probabilities are the capped policy's,
         and the lift curriculum's object weight."""
+        position = self.config.schedule_position(self.model.num_timesteps)
         if self.config.env.object_weight != 1.0:
-            self.training_env.venv.batch.set_object_weight(self.config.env.object_weight_at(self.model.num_timesteps))
+            self.training_env.venv.batch.set_object_weight(self.config.env.object_weight_at(position))
         if self.config.clones_plans:  # a cloned policy: its actor waits until the critic has learned its returns
             learning = self.model.num_timesteps >= BC_CRITIC_ITERATIONS * self.samples_per_iteration
             for parameter in _actor_parameters(self.model.policy):
                 parameter.requires_grad_(learning)
-        ceiling = log_std_ceiling(self.ppo, self.model.num_timesteps, self.decay_start)
+        ceiling = log_std_ceiling(self.ppo, position, self.decay_start)
         if ceiling is not None:
             with torch.no_grad():
                 self.model.policy.log_std.clamp_(max=ceiling)
@@ -271,13 +272,13 @@ def _resume_or_build(config: TrainConfig, run: RunDirectory) -> _Session:
     return session
 
 
-def _stochastic_success(rows: list[dict[str, Any]]) -> list[tuple[int, float]]:
-    """(samples, mean stochastic S over the tasks) of each evaluation in ``rows``, in order."""
+def _stochastic_success(rows: list[dict[str, Any]], config: TrainConfig) -> list[tuple[int, float]]:
+    """(schedule position, mean stochastic S over the tasks) of each evaluation in ``rows``, in order."""
     by_samples: dict[int, list[float]] = defaultdict(list)
     for row in rows:
         if row["mode"] == "stochastic":
             by_samples[int(row["samples"])].append(float(row["success"]))
-    return [(samples, float(np.mean(s))) for samples, s in sorted(by_samples.items())]
+    return [(config.schedule_position(samples), float(np.mean(s))) for samples, s in sorted(by_samples.items())]
 
 
 def _decay_start(config: TrainConfig, run: RunDirectory, found: int | None, bar) -> int | None:
@@ -285,9 +286,10 @@ def _decay_start(config: TrainConfig, run: RunDirectory, found: int | None, bar)
     run's evaluations (so a resumed run finds the same sample)."""
     if found is not None:
         return found
-    start = log_std_decay_start(config.ppo, _stochastic_success(run.read_metrics()))
+    start = log_std_decay_start(config.ppo, _stochastic_success(run.read_metrics(), config))
     if start is not None and config.ppo.log_std_decay_success is not None and bar is not None:
-        bar.write(f"exploration decay starts at {start:,} samples (stochastic S reached "
+        unit = " per task" if config.schedule_samples == "task" and config.task_count > 1 else ""
+        bar.write(f"exploration decay starts at {start:,} samples{unit} (stochastic S reached "
                   f"{config.ppo.log_std_decay_success})")
     return start
 
