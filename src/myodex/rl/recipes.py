@@ -252,11 +252,12 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
                                "(benchmarks/exploration_lift.py)", env=_LIGHT, ppo=_SDE),
 )}
 # The default recipe of each robot; a user's --recipe always wins. The MyoHand's is the best of the study
-# (docs/learning.md, "Thirteenth session"): from scratch, one set of settings, seed 0, it solves duck-lift and
-# cup-drink1 (det S >= 0.8 at 1.27M / 1.97M samples), takes stamp-stamp1 to 0.778 and lifts and carries the mug
-# of mug-drink3 at 2.5M, where no other recipe lifted the stamp or the cup from the pre-grasp. No Adroit recipe lifts yet,
-# so the Adroit keeps the paper's learner.
-DEFAULT_RECIPES = {"myohand": "shaped-grasp-arm", "adroit": "paper"}
+# (docs/learning.md, "Eighteenth session"): from scratch, one set of settings, seed 0, on the corrected object
+# masses at a 4 ms step it solves duck-lift, stamp-stamp1 and cup-drink1 (det S >= 0.8 at 1.19M / 1.97M / 2.21M
+# samples; duck-lift at 2 ms too), where 'shaped-grasp-arm' (the default before) solved two panel tasks on the shipped
+# masses and no other recipe lifted the stamp or the cup from the pre-grasp. No Adroit recipe lifts yet, so the
+# Adroit keeps the paper's learner.
+DEFAULT_RECIPES = {"myohand": "shaped-grasp-arm-annealed", "adroit": "paper"}
 DEFAULT_RECIPE = DEFAULT_RECIPES["myohand"]
 
 
