@@ -844,6 +844,8 @@ def test_a_new_policy_starts_as_a_clone_of_its_plans(tmp_path, monkeypatch):
     session = training._resume_or_build(config, run)
     observations, actions = planning.replay_plan(plan, env)
     assert len(actions) >= 10 and np.array_equal(actions, plan.actions[:len(actions)])
+    older = dataclasses.replace(plan, env={k: v for k, v in plan.env.items() if k != "arm_feedforward"})
+    assert np.array_equal(planning.replay_plan(older, env)[1], actions)  # a plan from before a setting: made without it
     policy = session.model.policy
     with torch.no_grad():
         cloned = policy.get_distribution(torch.as_tensor(session.env.normalize_obs(observations))).distribution.mean
@@ -871,3 +873,48 @@ def test_a_new_policy_starts_as_a_clone_of_its_plans(tmp_path, monkeypatch):
         training._resume_or_build(_tiny(tasks="mouse-lift", env=env, plan_demonstrations=True),
                                   RunDirectory(tmp_path / "planned")).env.close()
     assert made == ["mouse-lift"] and (tmp_path / "planned" / "plans" / "mouse-lift.npz").is_file()
+
+
+def test_the_imitation_term_pulls_the_policy_back_to_its_plans(tmp_path, monkeypatch):
+    """ppo.imitation_rate (DAPG's decaying term): after each PPO update of a cloned policy whose actor learns, the
+    mean takes steps back toward the plans' actions; the rate decays per iteration; the term needs plans."""
+    import torch
+
+    from myodex.rl import planning, training
+
+    env = EnvConfig(muscle_action="hold")
+    plan = planning.plan_task(get_task("mouse-lift"), env, planning.PlanConfig(population=2, elites=1, iterations=1))
+    plan.save(tmp_path / "mouse.npz")
+    for name, value in (("BC_STEPS", 200), ("BC_REPLAYS", 2), ("BC_ROUNDS", 1)):
+        monkeypatch.setattr(training, name, value)
+    ppo = dataclasses.replace(TINY_PPO, imitation_rate=1e-2, imitation_decay=0.9)
+    config = _tiny(tasks="mouse-lift", env=env, demonstrations=("mouse.npz",), ppo=ppo)
+    session = training._resume_or_build(config, RunDirectory(tmp_path / "run"))
+    observations, actions = session.demonstrations
+    policy = session.model.policy
+
+    def error() -> float:
+        with torch.no_grad():
+            mean = policy.get_distribution(torch.as_tensor(session.env.normalize_obs(observations))).distribution.mean
+        return float(torch.mean((mean - torch.as_tensor(actions)) ** 2))
+
+    cloned = error()
+    with torch.no_grad():  # what a PPO update that walks away from the plans does
+        policy.action_net.bias.add_(0.3)
+    walked = error()
+    assert walked > 10 * cloned
+    monitor = training._TrainingMonitor(None, config)
+    monitor.demonstrations = session.demonstrations
+    monitor.init_callback(session.model)
+    session.model.num_timesteps = training.BC_CRITIC_ITERATIONS * config.samples_per_iteration  # the actor learns
+    monitor.on_rollout_start()  # rate 1e-2 * 0.9 ** 5: 20 Adam steps of ~6e-3 each, against the bias's 0.3
+    pulled = error()
+    assert pulled < 0.7 * walked
+    session.model.num_timesteps = 400 * config.samples_per_iteration  # rate 1e-2 * 0.9 ** 400: no move left
+    monitor.on_rollout_start()
+    assert error() == pytest.approx(pulled, rel=1e-6)
+    session.env.close()
+    with pytest.raises(ValueError, match="imitation_rate pulls the policy toward demonstrations"):
+        _tiny(ppo=ppo)
+    with pytest.raises(ValueError, match="imitation_decay in"):
+        PPOConfig(imitation_decay=0.0)

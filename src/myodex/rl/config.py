@@ -55,6 +55,12 @@ class PPOConfig:
     # weights; the action std is that times the feature norm (measured values: docs/training.md).
     use_sde: bool = False
     sde_sample_freq: int = 4
+    # DAPG's decaying imitation term (Rajeswaran et al. 2018), on runs that start from a behaviour clone of plans:
+    # after every PPO update the policy's mean takes IMITATION_STEPS Adam steps toward the demonstrations at
+    # learning rate imitation_rate * imitation_decay ** iteration, so PPO improves on the plans without walking
+    # away from their grasp in its first updates. 0: no term (the clone is only the start).
+    imitation_rate: float = 0.0
+    imitation_decay: float = 0.95
     max_grad_norm: float = 0.5  # SB3 default, kept by TCDM
     normalize_observations: bool = True  # myosuite agents/sb3_job_script.py: VecNormalize(norm_obs=True)
     clip_observations: float = 10.0  # same source (clip_obs=10)
@@ -75,6 +81,9 @@ class PPOConfig:
         if self.sde_sample_freq == 0 or self.sde_sample_freq < -1:
             raise ValueError(f"sde_sample_freq must be -1 (once per rollout) or a number of steps >= 1, "
                              f"got {self.sde_sample_freq}")
+        if self.imitation_rate < 0 or not 0 < self.imitation_decay <= 1:
+            raise ValueError(f"imitation_rate must be >= 0 and imitation_decay in (0, 1], got {self.imitation_rate} "
+                             f"and {self.imitation_decay}")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}")
         if self.samples_per_iteration % self.batch_size:
@@ -194,6 +203,9 @@ class TrainConfig:
                              "entropy (off_policy.ent_coef)")
         if self.algorithm != "ppo" and self.ppo.use_sde:
             raise ValueError(f"ppo.use_sde (gSDE exploration) is built for PPO here, not for {self.algorithm}")
+        if self.ppo.imitation_rate > 0 and not self.clones_plans:
+            raise ValueError("ppo.imitation_rate pulls the policy toward demonstrations: give plans (--demonstrations "
+                             "PLAN.npz) or a recipe that plans them (adroit-plan)")
         if self.clones_plans and (self.algorithm != "ppo" or self.init_from):
             raise ValueError("demonstrations warm-start a new PPO policy: not with an off-policy algorithm "
                              f"({self.algorithm}) or a prior (init_from)")
@@ -236,17 +248,23 @@ class TrainConfig:
     def from_dict(cls, data: dict[str, Any]) -> "TrainConfig":
         data = {"schedule_samples": _schedule_unit_before_the_option(data), **data}
         data = {k: v for k, v in data.items() if k not in ("task_names", "myodex_version")}
-        env = dict(data.pop("env", {}))
-        env["reward"] = from_fields(RewardConfig, env.get("reward", {}))
-        # Runs that predate the physics options ran on the scene exactly as myosuite ships it.
-        physics = env.get("physics", dataclasses.asdict(PhysicsConfig.myosuite()))
-        # and those that predate object_mass weighed the objects' render meshes too.
-        env["physics"] = from_fields(PhysicsConfig, {"object_mass": "myosuite", **physics})
-        env.setdefault("pregrasp", "shipped")  # and started from the shipped pre-grasps
-        data["env"] = from_fields(EnvConfig, env)
+        data["env"] = stored_env_config(data.pop("env", {}))
         data["ppo"] = from_fields(PPOConfig, data.get("ppo", {}))
         data["off_policy"] = from_fields(OffPolicyConfig, data.get("off_policy", {}))
         return from_fields(cls, data)
+
+
+def stored_env_config(stored: dict[str, Any]) -> EnvConfig:
+    """An EnvConfig written by any myodex version (a run's config.json, a plan): a setting it does not name
+    reads as what runs did before that setting existed, not as today's default."""
+    env = dict(stored)
+    env["reward"] = from_fields(RewardConfig, env.get("reward", {}))
+    # Runs that predate the physics options ran on the scene exactly as myosuite ships it,
+    physics = env.get("physics", dataclasses.asdict(PhysicsConfig.myosuite()))
+    # and those that predate object_mass weighed the objects' render meshes too.
+    env["physics"] = from_fields(PhysicsConfig, {"object_mass": "myosuite", **physics})
+    env.setdefault("pregrasp", "shipped")  # and started from the shipped pre-grasps
+    return from_fields(EnvConfig, env)
 
 
 def _schedule_unit_before_the_option(stored: dict[str, Any]) -> str:

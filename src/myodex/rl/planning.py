@@ -76,11 +76,11 @@ def replay_plan(plan: Plan, env: EnvConfig, copies: int = 1, noise: float = 0.0,
     t = 0 under ``env``'s evaluation settings, which must be the ones it was made for (a plan is open loop:
     elsewhere it does something else). ``copies`` - 1 more replays play the plan with Gaussian action noise
     ``noise`` (DART's perturbed demonstrations): states beside the plan's, labelled with its action at that step."""
-    from myodex.rl.config import config_differences
+    from myodex.rl.config import config_differences, stored_env_config
     from myodex.tasks import get_task
 
     evaluated = env.for_evaluation()
-    differing = config_differences({"env": plan.env}, {"env": asdict(evaluated)})
+    differing = config_differences({"env": asdict(stored_env_config(plan.env))}, {"env": asdict(evaluated)})
     if differing:
         raise ValueError(f"the plan for {plan.task} was made with other environment settings ({', '.join(differing)}); "
                          f"make it again with this run's --recipe and --env (myodex plan)")

@@ -32,7 +32,7 @@ from myodex.env.backend import default_thread_count
 from myodex.env.vec_env import MyoDexVecEnv, assign_tasks
 from myodex.rl.algorithms import build_model, is_off_policy, reset_log_std
 from myodex.rl.checkpoint import ObservationStats, read_checkpoint, save_checkpoint
-from myodex.rl.config import TrainConfig, log_std_ceiling, log_std_decay_start
+from myodex.rl.config import PPOConfig, TrainConfig, log_std_ceiling, log_std_decay_start
 from myodex.rl.evaluation import EVAL_SEED_OFFSET, MODES, evaluate
 from myodex.rl.policy import TrainedPolicy
 from myodex.rl.run_dir import RunDirectory, under_root
@@ -75,6 +75,7 @@ class _TrainingMonitor(BaseCallback):
         self.eval_success: float | None = None
         self.decay_start: int | None = None  # schedule position; set by train() from the run's evaluations
         self.refill_until = refill_until  # off-policy resume without its buffer: no updates before
+        self.demonstrations: tuple[np.ndarray, np.ndarray] | None = None  # with ppo.imitation_rate > 0
 
     def _on_rollout_start(self) -> None:
         """Apply the exploration schedule before the rollout, so its log-probabilities are the capped policy's,
@@ -86,6 +87,10 @@ class _TrainingMonitor(BaseCallback):
             learning = self.model.num_timesteps >= BC_CRITIC_ITERATIONS * self.samples_per_iteration
             for parameter in _actor_parameters(self.model.policy):
                 parameter.requires_grad_(learning)
+            if learning and self.demonstrations is not None:
+                iteration = self.model.num_timesteps // self.samples_per_iteration
+                loss = imitate(self.model, self.training_env, self.ppo, self.demonstrations, iteration)
+                self.logger.record("train/imitation_loss", loss)
         ceiling = log_std_ceiling(self.ppo, position, self.decay_start)
         if ceiling is not None:
             with torch.no_grad():
@@ -160,6 +165,7 @@ BC_ROUNDS = 3  # normaliser updates (one iteration of steps each), each followed
 # PPO iterations after cloning that update only the value function: with the untrained critic's advantages the
 # first policy update undoes the clone (a lift of 17 cm to 1 cm in one iteration on the Adroit's duck-lift).
 BC_CRITIC_ITERATIONS = 5
+IMITATION_STEPS = 20  # per PPO iteration, with ppo.imitation_rate > 0
 
 
 def _actor_parameters(policy) -> list:
@@ -167,14 +173,10 @@ def _actor_parameters(policy) -> list:
     return [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters(), policy.log_std]
 
 
-def initialise_from_plans(model, env: VecNormalize, config: TrainConfig, run: RunDirectory) -> float:
-    """A warm start by behaviour cloning (the first half of DAPG): the policy's mean fitted (mean squared error)
-    to the actions of the plans in ``config.demonstrations`` (or, with ``plan_demonstrations``, of plans made first)
-    at the observations of their replays (``BC_REPLAYS``, all but one with action noise, labelled with the plan's
-    action). The clone is fitted on normalised observations, and a clone of a few hundred states breaks when the
-    normaliser's statistics move, so in each of ``BC_ROUNDS`` the normaliser first sees one iteration of the
-    current policy's own (stochastic) training steps: the last fit is on inputs scaled as its first rollouts scale
-    them. Returns the final loss."""
+def demonstration_data(config: TrainConfig, run: RunDirectory) -> tuple[np.ndarray, np.ndarray]:
+    """Raw observations and the plans' actions at them: the replays of the plans in ``config.demonstrations``
+    (or, with ``plan_demonstrations``, of plans made first), ``BC_REPLAYS`` each, all but one with action noise,
+    labelled with the plan's action (deterministic in the run's seed, so a resumed run rebuilds the same set)."""
     from myodex.rl.planning import Plan, replay_plan
 
     if config.demonstrations:
@@ -186,8 +188,29 @@ def initialise_from_plans(model, env: VecNormalize, config: TrainConfig, run: Ru
     else:
         plans = _plan_tasks(config, run)
     replays = [replay_plan(plan, config.env, BC_REPLAYS, BC_NOISE, config.seed) for plan in plans]
-    observations = np.concatenate([o for o, _ in replays])
-    actions = torch.as_tensor(np.concatenate([a for _, a in replays]), device=model.device)
+    return np.concatenate([o for o, _ in replays]), np.concatenate([a for _, a in replays])
+
+
+def _fit_mean(model, env: VecNormalize, demonstrations: tuple[np.ndarray, np.ndarray], optimiser, steps: int) -> float:
+    """``steps`` full-batch steps of the policy's mean toward the demonstrated actions (mean squared error), at
+    their observations normalised as the policy sees them now; returns the last loss."""
+    observations, actions = demonstrations
+    inputs = torch.as_tensor(env.normalize_obs(observations), dtype=torch.float32, device=model.device)
+    targets = torch.as_tensor(actions, device=model.device)
+    for _ in range(steps):
+        loss = torch.mean((model.policy.get_distribution(inputs).distribution.mean - targets) ** 2)
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+    return float(loss.detach())
+
+
+def initialise_from_plans(model, env: VecNormalize, config: TrainConfig,
+                          demonstrations: tuple[np.ndarray, np.ndarray]) -> float:
+    """A warm start by behaviour cloning (the first half of DAPG): the policy's mean fitted to ``demonstrations``
+    (``demonstration_data``). A clone of a few hundred states breaks when the normaliser's statistics move, so in
+    each of ``BC_ROUNDS`` the normaliser first sees one iteration of the current policy's own (stochastic) training
+    steps: the last fit is on inputs scaled as its first rollouts scale them. Returns the final loss."""
     optimiser = torch.optim.Adam(model.policy.parameters(), lr=BC_LEARNING_RATE)
     observation = env.venv.reset()
     for _ in range(BC_ROUNDS):
@@ -195,13 +218,16 @@ def initialise_from_plans(model, env: VecNormalize, config: TrainConfig, run: Ru
             env.obs_rms.update(observation)
             action, _ = model.predict(env.normalize_obs(observation), deterministic=False)
             observation, *_ = env.venv.step(action)
-        inputs = torch.as_tensor(env.normalize_obs(observations), dtype=torch.float32, device=model.device)
-        for _ in range(BC_STEPS):
-            loss = torch.mean((model.policy.get_distribution(inputs).distribution.mean - actions) ** 2)
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
-    return float(loss.detach())
+        loss = _fit_mean(model, env, demonstrations, optimiser, BC_STEPS)
+    return loss
+
+
+def imitate(model, env: VecNormalize, ppo: PPOConfig, demonstrations: tuple[np.ndarray, np.ndarray],
+            iteration: int) -> float:
+    """DAPG's decaying imitation term, after a PPO update: ``IMITATION_STEPS`` steps of a fresh Adam at
+    ``imitation_rate * imitation_decay ** iteration`` (Adam's steps scale with its rate, not with a loss weight)."""
+    rate = ppo.imitation_rate * ppo.imitation_decay ** iteration
+    return _fit_mean(model, env, demonstrations, torch.optim.Adam(model.policy.parameters(), lr=rate), IMITATION_STEPS)
 
 
 def _plan_tasks(config: TrainConfig, run: RunDirectory) -> list:
@@ -238,6 +264,7 @@ class _Session:
     wall_before: float  # training seconds of earlier processes on this run
     resumed: bool
     refill_until: int | None = None  # off-policy: samples before which the replay buffer refills (no updates)
+    demonstrations: tuple[np.ndarray, np.ndarray] | None = None  # kept for the imitation term
     started: float = dataclasses.field(default_factory=time.perf_counter)
 
     def wall(self) -> float:
@@ -262,8 +289,11 @@ def _resume_or_build(config: TrainConfig, run: RunDirectory) -> _Session:
         model = build_model(env, config)
         if config.init_from:
             initialise_from_prior(model, env, config, run.path.parent)
-        cloned = initialise_from_plans(model, env, config, run) if config.clones_plans else None
         session = _Session(config, run, env, model, 0, 0.0, False, started=began)
+    if config.clones_plans and (not session.resumed or config.ppo.imitation_rate > 0):
+        session.demonstrations = demonstration_data(config, run)
+    if not session.resumed and config.clones_plans:
+        cloned = initialise_from_plans(model, env, config, session.demonstrations)
     run.truncate_metrics(session.iteration if session.resumed else -1)
     model.set_logger(configure(str(run.tensorboard_dir), ["tensorboard"]))
     if not session.resumed and config.clones_plans:
@@ -377,6 +407,8 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
         bar = tqdm(total=config.iterations, initial=min(session.iteration, config.iterations), unit="it",
                    desc=f"train {config.tasks}", file=sys.stderr, dynamic_ncols=True)
     monitor = _TrainingMonitor(bar, config, session.refill_until)
+    if config.ppo.imitation_rate > 0:
+        monitor.demonstrations = session.demonstrations
     final_rows: list[dict[str, Any]] = []
     if not session.resumed and config.eval_every > 0:
         final_rows = _evaluate(session, tasks)
