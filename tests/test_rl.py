@@ -791,7 +791,7 @@ def test_lift_curriculum_raises_the_object_weight_and_evaluation_uses_the_real_o
     assert weights() == {0.2}
     model.learn(total_timesteps=64, callback=monitor, progress_bar=False)
     model.learn(total_timesteps=64, reset_num_timesteps=False, callback=monitor, progress_bar=False)
-    assert weights() == {0.6}  # the second rollout started at 64 of 128 samples: 0.2 + 0.8 / 2
+    assert weights() == {0.4}  # the second rollout started at 64 samples of the run, 32 of each task's 128: 0.2 + 0.8 / 4
     train(config, tmp_path, progress=False)
     policy = TrainedPolicy.load(tmp_path)
     tasks = resolve_tasks(TASKS)
