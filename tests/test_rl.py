@@ -485,6 +485,10 @@ def test_schedules_count_each_tasks_samples_on_several_tasks(tmp_path):
     assert TrainConfig.from_dict({**stored, "task_names": ["mouse-lift"]}).schedule_samples == "task"
     unscheduled = {k: v for k, v in two.to_dict().items() if k != "schedule_samples"}
     assert TrainConfig.from_dict(unscheduled).schedule_samples == "task"
+    from myodex.experiments.jobs import TrainJob, job_from_dict, job_to_dict  # run.json: no task_names in it
+    job = job_to_dict(TrainJob(scheduled))
+    del job["job"]["config"]["schedule_samples"]
+    assert job_from_dict(job).config.schedule_samples == "run"
     # the exploration decay over 128 samples: the last of 4 rollouts starts at 192 samples of the run, 96 of
     # each task, so the cap there is 3/4 of the way down (-2.65) per task and at the floor (-3.0) per run
     ppo = PPOConfig(samples_per_iteration=64, batch_size=32, n_epochs=2, ent_coef=1.0,  # entropy pushes std up

@@ -204,7 +204,8 @@ class EnvConfig:
         return self.object_fail_distance if self.training_fail_distance is None else self.training_fail_distance
 
     def object_weight_at(self, samples: int) -> float:
-        """The lift curriculum's object weight fraction after ``samples`` training samples."""
+        """The lift curriculum's object weight fraction after ``samples`` training samples (of each task on a
+        multi-task run: ``TrainConfig.schedule_position``)."""
         if self.object_weight_samples == 0:
             return self.object_weight
         return min(1.0, self.object_weight + (1.0 - self.object_weight) * samples / self.object_weight_samples)

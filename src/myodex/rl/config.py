@@ -270,9 +270,15 @@ def stored_env_config(stored: dict[str, Any]) -> EnvConfig:
 def _schedule_unit_before_the_option(stored: dict[str, Any]) -> str:
     """Multi-task runs that predate ``schedule_samples`` counted their sample schedules in the run's samples;
     where a run has one task or no schedule, the unit changes nothing and reads as today's default."""
+    from myodex.tasks import resolve_tasks
+
     env, ppo = stored.get("env", {}), stored.get("ppo", {})
-    scheduled = env.get("object_weight_samples", 0) > 0 or ppo.get("final_log_std") is not None
-    return "run" if scheduled and len(stored.get("task_names", ())) > 1 else "task"
+    curriculum = env.get("object_weight_samples", 0) > 0 and env.get("object_weight", 1.0) != 1.0
+    if not curriculum and ppo.get("final_log_std") is None:
+        return "task"
+    # config.json names the resolved tasks; a job's run.json holds the config without them
+    task_count = len(stored["task_names"]) if "task_names" in stored else len(resolve_tasks(stored["tasks"]))
+    return "run" if task_count > 1 else "task"
 
 
 def budget_iterations(iterations: int | None, samples: int | None, samples_per_iteration: int) -> int:

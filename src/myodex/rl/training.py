@@ -63,8 +63,8 @@ def restore_observation_stats(env: VecNormalize, stats: ObservationStats) -> Non
 
 
 class _TrainingMonitor(BaseCallback):
-    """The exploration schedule, the replay-buffer refill, per-task metrics of the training episodes
-    to TensorBoard, and the progress bar (in iterations; an off-policy rollout is one batched step)."""
+    """The exploration schedule and the lift curriculum (at the run's schedule position), the imitation term,
+    the replay-buffer refill, per-task metrics of the training episodes to TensorBoard, and the progress bar (in iterations; an off-policy rollout is one batched step)."""
 
     def __init__(self, bar, config: TrainConfig, refill_until: int | None = None):
         super().__init__()
@@ -264,7 +264,7 @@ class _Session:
     wall_before: float  # training seconds of earlier processes on this run
     resumed: bool
     refill_until: int | None = None  # off-policy: samples before which the replay buffer refills (no updates)
-    demonstrations: tuple[np.ndarray, np.ndarray] | None = None  # kept for the imitation term
+    demonstrations: tuple[np.ndarray, np.ndarray] | None = None  # the cloned plans' (a new run, or the imitation term)
     started: float = dataclasses.field(default_factory=time.perf_counter)
 
     def wall(self) -> float:
@@ -407,8 +407,7 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
         bar = tqdm(total=config.iterations, initial=min(session.iteration, config.iterations), unit="it",
                    desc=f"train {config.tasks}", file=sys.stderr, dynamic_ncols=True)
     monitor = _TrainingMonitor(bar, config, session.refill_until)
-    if config.ppo.imitation_rate > 0:
-        monitor.demonstrations = session.demonstrations
+    monitor.demonstrations = session.demonstrations if config.ppo.imitation_rate > 0 else None
     final_rows: list[dict[str, Any]] = []
     if not session.resumed and config.eval_every > 0:
         final_rows = _evaluate(session, tasks)
