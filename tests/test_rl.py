@@ -482,7 +482,7 @@ def test_schedules_count_each_tasks_samples_on_several_tasks(tmp_path):
     scheduled = dataclasses.replace(two, env=dataclasses.replace(two.env, object_weight=0.2, object_weight_samples=10))
     stored = {k: v for k, v in scheduled.to_dict().items() if k != "schedule_samples"}
     assert TrainConfig.from_dict(stored).schedule_samples == "run"
-    assert TrainConfig.from_dict({**stored, "task_names": ["mouse-lift"]}).schedule_samples == "task"
+    assert TrainConfig.from_dict({**stored, "tasks": "mouse-lift", "task_names": ["mouse-lift"]}).schedule_samples == "task"
     unscheduled = {k: v for k, v in two.to_dict().items() if k != "schedule_samples"}
     assert TrainConfig.from_dict(unscheduled).schedule_samples == "task"
     from myodex.experiments.jobs import TrainJob, job_from_dict, job_to_dict  # run.json: no task_names in it

@@ -228,6 +228,12 @@ class TrainConfig:
 
         return len(resolve_tasks(self.tasks))
 
+    @property
+    def has_sample_schedule(self) -> bool:
+        """A lift curriculum or an exploration decay, the schedules ``schedule_samples`` counts for."""
+        curriculum = self.env.object_weight != 1.0 and self.env.object_weight_samples > 0
+        return curriculum or self.ppo.final_log_std is not None
+
     def schedule_position(self, samples: int) -> int:
         """Where the recipe's sample schedules stand after ``samples`` samples of this run."""
         return samples if self.schedule_samples == "run" else samples // self.task_count
@@ -246,12 +252,16 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "TrainConfig":
-        data = {"schedule_samples": _schedule_unit_before_the_option(data), **data}
         data = {k: v for k, v in data.items() if k not in ("task_names", "myodex_version")}
         data["env"] = stored_env_config(data.pop("env", {}))
         data["ppo"] = from_fields(PPOConfig, data.get("ppo", {}))
         data["off_policy"] = from_fields(OffPolicyConfig, data.get("off_policy", {}))
-        return from_fields(cls, data)
+        config = from_fields(cls, data)
+        # Multi-task runs that predate schedule_samples counted their schedules in the run's samples (on one
+        # task, or without a schedule, the unit changes nothing).
+        if "schedule_samples" not in data and config.has_sample_schedule and config.task_count > 1:
+            return dataclasses.replace(config, schedule_samples="run")
+        return config
 
 
 def stored_env_config(stored: dict[str, Any]) -> EnvConfig:
@@ -265,20 +275,6 @@ def stored_env_config(stored: dict[str, Any]) -> EnvConfig:
     env["physics"] = from_fields(PhysicsConfig, {"object_mass": "myosuite", **physics})
     env.setdefault("pregrasp", "shipped")  # and started from the shipped pre-grasps
     return from_fields(EnvConfig, env)
-
-
-def _schedule_unit_before_the_option(stored: dict[str, Any]) -> str:
-    """Multi-task runs that predate ``schedule_samples`` counted their sample schedules in the run's samples;
-    where a run has one task or no schedule, the unit changes nothing and reads as today's default."""
-    from myodex.tasks import resolve_tasks
-
-    env, ppo = stored.get("env", {}), stored.get("ppo", {})
-    curriculum = env.get("object_weight_samples", 0) > 0 and env.get("object_weight", 1.0) != 1.0
-    if not curriculum and ppo.get("final_log_std") is None:
-        return "task"
-    # config.json names the resolved tasks; a job's run.json holds the config without them
-    task_count = len(stored["task_names"]) if "task_names" in stored else len(resolve_tasks(stored["tasks"]))
-    return "run" if task_count > 1 else "task"
 
 
 def budget_iterations(iterations: int | None, samples: int | None, samples_per_iteration: int) -> int:

@@ -64,7 +64,8 @@ def restore_observation_stats(env: VecNormalize, stats: ObservationStats) -> Non
 
 class _TrainingMonitor(BaseCallback):
     """The exploration schedule and the lift curriculum (at the run's schedule position), the imitation term,
-    the replay-buffer refill, per-task metrics of the training episodes to TensorBoard, and the progress bar (in iterations; an off-policy rollout is one batched step)."""
+    the replay-buffer refill, per-task metrics of the training episodes to TensorBoard, and the progress bar
+    (in iterations; an off-policy rollout is one batched step)."""
 
     def __init__(self, bar, config: TrainConfig, refill_until: int | None = None):
         super().__init__()
@@ -75,7 +76,7 @@ class _TrainingMonitor(BaseCallback):
         self.eval_success: float | None = None
         self.decay_start: int | None = None  # schedule position; set by train() from the run's evaluations
         self.refill_until = refill_until  # off-policy resume without its buffer: no updates before
-        self.demonstrations: tuple[np.ndarray, np.ndarray] | None = None  # with ppo.imitation_rate > 0
+        self.demonstrations: tuple[np.ndarray, np.ndarray] | None = None  # the cloned plans, set by train()
 
     def _on_rollout_start(self) -> None:
         """Apply the exploration schedule before the rollout, so its log-probabilities are the capped policy's,
@@ -87,7 +88,7 @@ class _TrainingMonitor(BaseCallback):
             learning = self.model.num_timesteps >= BC_CRITIC_ITERATIONS * self.samples_per_iteration
             for parameter in _actor_parameters(self.model.policy):
                 parameter.requires_grad_(learning)
-            if learning and self.demonstrations is not None:
+            if learning and self.ppo.imitation_rate > 0:
                 iteration = self.model.num_timesteps // self.samples_per_iteration
                 loss = imitate(self.model, self.training_env, self.ppo, self.demonstrations, iteration)
                 self.logger.record("train/imitation_loss", loss)
@@ -264,7 +265,8 @@ class _Session:
     wall_before: float  # training seconds of earlier processes on this run
     resumed: bool
     refill_until: int | None = None  # off-policy: samples before which the replay buffer refills (no updates)
-    demonstrations: tuple[np.ndarray, np.ndarray] | None = None  # the cloned plans' (a new run, or the imitation term)
+    # the cloned plans' replays: on a new run, and on a resumed one for the imitation term
+    demonstrations: tuple[np.ndarray, np.ndarray] | None = None
     started: float = dataclasses.field(default_factory=time.perf_counter)
 
     def wall(self) -> float:
@@ -407,7 +409,7 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
         bar = tqdm(total=config.iterations, initial=min(session.iteration, config.iterations), unit="it",
                    desc=f"train {config.tasks}", file=sys.stderr, dynamic_ncols=True)
     monitor = _TrainingMonitor(bar, config, session.refill_until)
-    monitor.demonstrations = session.demonstrations if config.ppo.imitation_rate > 0 else None
+    monitor.demonstrations = session.demonstrations
     final_rows: list[dict[str, Any]] = []
     if not session.resumed and config.eval_every > 0:
         final_rows = _evaluate(session, tasks)
