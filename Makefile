@@ -32,7 +32,7 @@ demo: $(STAMP) system-deps
 	$(VENV)/bin/myodex render $(DEMO_RUN) --task mouse-lift --out out/demo_mouse-lift.mp4
 
 test: $(STAMP) system-deps
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q --durations=10
 
 bench: $(STAMP)
 	$(PY) benchmarks/env_throughput.py
