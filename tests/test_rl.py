@@ -382,6 +382,29 @@ def test_plan_cli_writes_a_replayable_demonstration(tmp_path, capsys):
         Plan.load(tmp_path / "missing.npz")
 
 
+def test_receding_refinement_never_scores_below_its_plan_and_counts_its_samples():
+    from myodex.rl.planning import PlanConfig, plan_task, refine_receding, score_sequences
+    from myodex.rl.recipes import get_recipe
+
+    task, env = get_task("duck-lift"), get_recipe("start").env_config().for_evaluation()
+    config = PlanConfig(population=4, elites=2, iterations=1, receding_window=task.horizon,
+                        receding_stride=task.horizon, receding_iterations=2)
+    batch = TrackingBatch([task] * config.population, env, seed=0)
+    still = np.zeros((task.horizon, batch.action_size))  # action 0 throughout: holds the duck at the pre-grasp
+    before = score_sequences(batch, np.repeat(still[None], config.population, axis=0), config)[0][0]
+    score, refined, metrics, rollouts, steps = refine_receding(batch, still, config)
+    # one window over the whole episode: the zero residual is a candidate, so the refinement cannot lose
+    assert score >= before and rollouts == 2 * 4 + 4 and steps == rollouts * task.horizon
+    replayed = score_sequences(batch, np.repeat(refined[None], config.population, axis=0), config)[0][0]
+    assert replayed == pytest.approx(score)  # the score reported is the returned plan's (deterministic batch)
+
+    windows = dataclasses.replace(config, receding_window=10, receding_stride=30)  # windows 0-10, 30-40, 60-67
+    plan = plan_task(task, env, windows)
+    assert plan.samples == 4 * 67 + 2 * 4 * (10 + 40 + 67) + 4 * 67 and plan.rollouts == 4 + 3 * 2 * 4 + 4
+    with pytest.raises(ValueError, match="receding_window must be 0"):
+        PlanConfig(receding_window=-5)
+
+
 def test_diverged_network_stops_with_a_clear_error(tmp_path, trained_run):
     import torch
 

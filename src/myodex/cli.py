@@ -205,7 +205,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     plan = plan_task(task, env, config, log=None if args.quiet else print)
     path = plan.save(args.out)
     print(f"{task.name}: S {plan.success:.3f}  max lift {plan.max_lift * 100:.1f} cm  lifted S {plan.lifted_success:.3f}  "
-          f"({plan.rollouts} rollouts, {plan.rollouts * task.horizon:,} samples, {plan.seconds:.0f} s) -> {path}")
+          f"({plan.rollouts} rollouts, {plan.samples:,} samples, {plan.seconds:.0f} s) -> {path}")
     return 0
 
 
@@ -448,7 +448,8 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override (repeatable)")
     _robot_option(plan)
     plan.add_argument("--plan", action="append", default=[], metavar="KEY=VALUE",
-                      help="PlanConfig override (repeatable): knots, population, elites, iterations, ...")
+                      help="PlanConfig override (repeatable): knots, population, elites, iterations, receding_window "
+                           "(refine the plan window by window: docs/training.md), ...")
     plan.add_argument("--quiet", action="store_true")
     plan.set_defaults(func=_cmd_plan)
 

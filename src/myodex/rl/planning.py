@@ -1,6 +1,6 @@
-"""Demonstrations by trajectory optimisation: open-loop action sequences found by the cross-entropy
-method over a piecewise-linear (knot) parameterisation, rolled out in large batches through the
-batched environment. The arm's knots start at 0 where action 0 already carries the arm along the reference
+"""Demonstrations by trajectory optimisation: action sequences found by the cross-entropy method over a
+piecewise-linear (knot) parameterisation, rolled out in large batches through the batched environment: open loop
+over the whole episode, then optionally refined window by window (receding horizon, ``PlanConfig.receding_window``). The arm's knots start at 0 where action 0 already carries the arm along the reference
 (``arm_action`` "grasp" or "object", either robot), else at the demonstrated (reference ``robot``) shoulder
 trajectory (MyoHand); the hand's at ``closure`` on the robot's hand-closing actuators (muscles or flexion servos).
 
@@ -40,6 +40,25 @@ class PlanConfig:
     lift_bonus: float = 2.0  # per step the reference is lifted, times the fraction of its height reached
     closure: float = 0.2  # initial action on the hand-closing actuators (TCDM: +0.2 on the fingers)
     seed: int = 0
+    # Receding-horizon refinement of the open-loop plan (0: none): CEM over a residual on the next
+    # ``receding_window`` steps, from the state the plan so far reaches, then the window moves on by
+    # ``receding_stride``. The open-loop search scores the whole episode at once, so it trades one phase for
+    # another (a lift at the wrong time); a window scores only what the next steps change.
+    receding_window: int = 0
+    receding_stride: int = 10
+    receding_iterations: int = 8
+    receding_knots: int = 4  # residual knots over a window
+    receding_std: float = 0.1  # initial std of the residual knots (action units)
+
+    def __post_init__(self):
+        for name in ("knots", "population", "elites", "iterations", "receding_stride", "receding_iterations",
+                     "receding_knots"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"plan {name} must be at least 1, got {getattr(self, name)}")
+        if self.receding_window < 0:
+            raise ValueError(f"plan receding_window must be 0 (no refinement) or a number of steps, got {self.receding_window}")
+        if self.elites > self.population:
+            raise ValueError(f"plan elites ({self.elites}) cannot exceed the population ({self.population})")
 
 
 @dataclass
@@ -53,6 +72,7 @@ class Plan:
     rollouts: int
     seconds: float
     env: dict  # the EnvConfig the plan was made for (asdict)
+    samples: int = 0  # environment steps the search took (0 in plans made before it was recorded)
 
     def save(self, path: str | Path) -> Path:
         path = Path(path)
@@ -188,15 +208,61 @@ def cem_search(batch: TrackingBatch, shoulder_guess: np.ndarray, config: PlanCon
     return best_score, best_actions, best_metrics
 
 
+def refine_receding(batch: TrackingBatch, actions: np.ndarray, config: PlanConfig, log=None,
+                    label: str = "") -> tuple[float, np.ndarray, dict, int, int]:
+    """Receding-horizon CEM on ``actions`` ((horizon, A), e.g. the open-loop plan): for each window
+    [start, start + ``receding_window``), stepping by ``receding_stride``, every env of ``batch`` replays the plan up
+    to ``start`` (the batch is deterministic, so all reach the same state) and then plays the plan plus its own
+    residual (``receding_knots`` knots, linear between them); the best residual of ``receding_iterations`` CEM
+    iterations, scored up to the window's end, is kept. The zero residual is always among the candidates, so no
+    window scores worse than the plan it started from. Returns the refined plan's full score, the plan, its episode
+    metrics, and the rollouts (most of them partial) and environment steps the refinement took."""
+    rng = np.random.default_rng(config.seed + 1)
+    plan, horizon, rollouts, steps = actions.astype(float).copy(), len(actions), 0, 0
+    for start in range(0, horizon, config.receding_stride):
+        end = min(start + config.receding_window, horizon)
+        mean = np.zeros((config.receding_knots, batch.action_size))
+        std = np.full_like(mean, config.receding_std)
+        best_score, best_window = -np.inf, plan[start:end].copy()
+        for _ in range(config.receding_iterations):
+            residual = mean + std * rng.standard_normal((config.population,) + mean.shape)
+            residual[0] = mean  # zero in the first iteration: the plan as it stands
+            candidates = np.repeat(plan[None, :end], config.population, axis=0)
+            candidates[:, start:end] = np.clip(candidates[:, start:end] + _expand(residual, end - start), -1.0, 1.0)
+            score, _ = score_sequences(batch, candidates, config)
+            rollouts, steps = rollouts + config.population, steps + config.population * end
+            order = np.argsort(score)[::-1]
+            if score[order[0]] > best_score:
+                best_score, best_window = float(score[order[0]]), candidates[order[0], start:end].copy()
+            elites = residual[order[:config.elites]]
+            mean, std = elites.mean(axis=0), np.maximum(elites.std(axis=0), config.min_std)
+        plan[start:end] = best_window
+        if log:
+            log(f"{label} receding window {start}-{end}: score to step {end} {best_score:.1f}")
+        if end == horizon:
+            break
+    score, metrics = score_sequences(batch, np.repeat(plan[None], batch.num_envs, axis=0), config)
+    return float(score[0]), plan, metrics[0], rollouts + batch.num_envs, steps + batch.num_envs * horizon
+
+
 def plan_task(task: Task, env: EnvConfig | None = None, config: PlanConfig = PlanConfig(),
               log=None) -> Plan:
-    """Open-loop CEM from the pre-grasp under the evaluation protocol (``EnvConfig.for_evaluation``: t = 0, the
-    object at full weight, whatever starts the recipe trains from); returns the best sequence and its metrics."""
+    """CEM from the pre-grasp under the evaluation protocol (``EnvConfig.for_evaluation``: t = 0, the object at
+    full weight, whatever starts the recipe trains from): open loop, then the receding-horizon refinement where
+    ``config.receding_window`` asks for it (kept only where it scores higher); returns the best sequence and its
+    metrics."""
     env = (env or EnvConfig()).for_evaluation()
     batch = TrackingBatch([task] * config.population, env, seed=config.seed)
     start = time.perf_counter()
     score, actions, metrics = cem_search(batch, arm_guess(batch, task), config, log, task.name)
+    rollouts = config.iterations * config.population
+    samples = rollouts * task.horizon
+    if config.receding_window:
+        refined_score, refined, refined_metrics, more_rollouts, more_samples = refine_receding(
+            batch, actions, config, log, task.name)
+        rollouts, samples = rollouts + more_rollouts, samples + more_samples
+        if refined_score > score:
+            score, actions, metrics = refined_score, refined, refined_metrics
     return Plan(task=task.name, actions=actions.astype(np.float32), success=metrics["success"],
                 max_lift=metrics["max_lift"], lifted_success=metrics["lifted_success"], score=score,
-                rollouts=config.iterations * config.population, seconds=time.perf_counter() - start,
-                env=dataclasses.asdict(env))
+                rollouts=rollouts, seconds=time.perf_counter() - start, env=dataclasses.asdict(env), samples=samples)
