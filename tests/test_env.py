@@ -612,6 +612,34 @@ def test_hold_action_map():
     assert hold.max() > 0.1 and hold.min() >= 0.0
 
 
+def test_references_that_rest_away_from_the_start_are_moved_onto_it():
+    from myodex.env.muscle_hold import last_resting_frame
+    from myodex.rl.config import stored_env_config
+
+    tasks = [get_task(name) for name in ("wineglass-toast1", "knife-lift", "duck-lift")]
+    anchored, shipped = (TrackingBatch(tasks, EnvConfig(reference_anchor=a), seed=0) for a in ("start", "myosuite"))
+    start = anchored._init_qpos[:, anchored._object_qpos]
+    # shipped: the glass rests 37 mm inside the table (its start is raised out of it), the knife 50 mm from its
+    # object_init; anchored, both references start (step 1) where the objects do, and move as they did
+    gap = np.linalg.norm(start[:, :3] - shipped._target_pos[:, 1], axis=1)
+    assert gap[0] > 0.03 and gap[1] > 0.03 and gap[2] < 0.005
+    assert np.allclose(anchored._target_pos[:2, 1], start[:2, :3])
+    assert np.allclose(np.diff(anchored._target_pos, axis=1), np.diff(shipped._target_pos, axis=1))
+    assert np.array_equal(anchored._target_pos[2], shipped._target_pos[2])  # duck-lift within 5 mm: untouched
+    assert np.allclose(anchored._lift_threshold - shipped._lift_threshold,
+                       anchored._target_pos[:, 1, 2] - shipped._target_pos[:, 1, 2])
+    assert last_resting_frame(tasks[1]) == 20  # the knife's motion rests until step 20, 50 mm from object_init
+    # held still at action 0, the knife tracks its resting frames only on the moved reference
+    for anchor, resting in (("start", True), ("myosuite", False)):
+        knife = TrackingBatch([tasks[1]], EnvConfig(reference_anchor=anchor, muscle_action="hold"), seed=0)
+        for _ in range(10):
+            result = knife.step(np.zeros((1, knife.action_size)))
+        assert (result.position_error[0] < knife.config.success_distance) == resting, anchor
+    assert stored_env_config({}).reference_anchor == "myosuite"  # runs that predate it resume as they ran
+    with pytest.raises(ValueError, match="reference_anchor must be"):
+        EnvConfig(reference_anchor="table")
+
+
 def test_kinematic_playback_of_every_task_is_perfect():
     tasks = myodex.tasks.resolve_tasks("all")
     batch = TrackingBatch(tasks, EnvConfig(num_threads=1))

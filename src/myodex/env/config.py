@@ -99,6 +99,11 @@ class EnvConfig:
     # repaired: inside joint ranges, out of object and table; repaired-hand: the first repair (wrist and
     # fingers only, out of the object only); shipped: as the reference file gives it
     pregrasp: Literal["repaired", "repaired-hand", "shipped"] = "repaired"
+    # start: a reference whose resting pose (its first scored frame) lies more than the resting tolerance
+    # (5 mm) from where the object starts is moved, as a whole, onto that start (the four wineglass
+    # references rest 37 mm inside the table; knife-lift, fryingpan-cook2, cylindersmall-lift and hand-pass1
+    # rest 27-50 mm away from their object_init); myosuite: the references as shipped
+    reference_anchor: Literal["start", "myosuite"] = "start"
     approach_steps: int = 25  # 20 ms steps of the planned approach (reset="approach")
     approach_lift: float = 0.05  # m the rest posture's shoulder is raised above the pre-grasp
     init_qpos_noise: float = 0.0  # uniform noise (rad or m) on the hand joints at reset, seeded
@@ -156,6 +161,8 @@ class EnvConfig:
             raise ValueError(f"muscle_action must be 'sigmoid', 'affine' or 'hold', got {self.muscle_action!r}")
         if self.pregrasp not in ("shipped", "repaired", "repaired-hand"):
             raise ValueError(f"pregrasp must be 'repaired', 'repaired-hand' or 'shipped', got {self.pregrasp!r}")
+        if self.reference_anchor not in ("start", "myosuite"):
+            raise ValueError(f"reference_anchor must be 'start' or 'myosuite', got {self.reference_anchor!r}")
         if self.reset not in ("pregrasp", "approach"):
             raise ValueError(f"reset must be 'pregrasp' or 'approach', got {self.reset!r}")
         if self.arm_action not in ("pregrasp", "object", "grasp"):

@@ -119,7 +119,11 @@ def last_resting_frame(task) -> int:
     from myodex.tasks import CONTROL_DT
 
     times = np.arange(1, task.horizon + 1) * CONTROL_DT
-    displacement = np.linalg.norm(task.reference.object_pose_at(times)[0] - task.reference.init_object_pos, axis=1)
+    positions = task.reference.object_pose_at(times)[0]
+    rest = task.reference.init_object_pos
+    if np.linalg.norm(positions[0] - rest) > RESTING_TOLERANCE:  # object_init away from the motion (knife-lift,
+        rest = positions[0]  # fryingpan-cook2, cylindersmall-lift, hand-pass1): the motion's first scored frame
+    displacement = np.linalg.norm(positions - rest, axis=1)
     moved = displacement > RESTING_TOLERANCE
     # moved[i] is frame i + 1, so the index of the first moving frame is the last resting frame's number
     return max(int(np.argmax(moved)), 1) if moved.any() else task.horizon

@@ -21,7 +21,8 @@ from myodex.env.backend import RolloutBackend
 from myodex.env.config import EnvConfig
 from myodex.env.grasp_synthesis import synthesised_grasp
 from myodex.env.kinematics import BodyKinematics, minimum_jerk, object_following_arm
-from myodex.env.muscle_hold import grasp_start_levels, grasp_starts, last_resting_frame, task_hold_activations
+from myodex.env.muscle_hold import (RESTING_TOLERANCE, grasp_start_levels, grasp_starts, last_resting_frame,
+                                    task_hold_activations)
 from myodex.env.observation import NUM_ARM, ObservationLayout, build_observation
 from myodex.env.reward import reward_terms
 from myodex.robots import ARM_ROOT_JOINT, ROBOTS, get_robot
@@ -212,11 +213,13 @@ class TrackingBatch:
         for task in self.unique_tasks:
             ref = task.reference
             p, q = ref.object_pose_at(steps * CONTROL_DT)  # holds the last frame past the end
-            pos.append(p)
+            start = self.robot.pregrasp(task.name, self.config)
+            offset = self._reference_offset(start, p)
+            pos.append(p + offset)
             quat.append(q)
             hand.append(ref.hand_qpos_at(steps * CONTROL_DT))
-            init_qpos.append(self.robot.pregrasp(task.name, self.config))
-            lift.append(ref.init_object_pos[2] + self.config.reward.lift_height)
+            init_qpos.append(start)
+            lift.append(ref.init_object_pos[2] + offset[2] + self.config.reward.lift_height)
         self._target_pos, self._target_quat = np.array(pos), np.array(quat)
         # (tasks, steps, 29) demonstrated MyoHand joints (reference `robot`; only MyoHand features use them), as
         # given (myosuite's pose term) and clipped into the joint ranges: on the scored frames the references
@@ -252,6 +255,15 @@ class TrackingBatch:
             if self.config.arm_feedforward == "velocity":
                 arm = arm + self._arm_servo_lag * np.gradient(arm, CONTROL_DT, axis=1)
             self._arm_base = np.clip(arm, self._arm_ctrl_range[:, 0], self._arm_ctrl_range[:, 1])
+
+    def _reference_offset(self, start_qpos: np.ndarray, target_pos: np.ndarray) -> np.ndarray:
+        """(3,) what ``reference_anchor="start"`` adds to a reference's positions: the object's start minus the
+        reference's first scored frame (step 1: frame 0 of the shipped files is a stray pose, often near the
+        table's centre), where the two are more than ``RESTING_TOLERANCE`` apart; else zero."""
+        if self.config.reference_anchor == "myosuite":
+            return np.zeros(3)
+        offset = start_qpos[self._object_qpos.start:self._object_qpos.start + 3] - target_pos[1]
+        return offset if np.linalg.norm(offset) > RESTING_TOLERANCE else np.zeros(3)
 
     def _arm_path(self, task: Task, pregrasp_arm: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
         """The shoulder's action-0 targets over the reference steps (``EnvConfig.arm_action``): the pre-grasp arm

@@ -273,7 +273,8 @@ def stored_env_config(stored: dict[str, Any]) -> EnvConfig:
     physics = env.get("physics", dataclasses.asdict(PhysicsConfig.myosuite()))
     # and those that predate object_mass weighed the objects' render meshes too.
     env["physics"] = from_fields(PhysicsConfig, {"object_mass": "myosuite", **physics})
-    env.setdefault("pregrasp", "shipped")  # and started from the shipped pre-grasps
+    env.setdefault("pregrasp", "shipped")  # and started from the shipped pre-grasps;
+    env.setdefault("reference_anchor", "myosuite")  # those before reference_anchor tracked the shipped references
     return from_fields(EnvConfig, env)
 
 

@@ -19,7 +19,7 @@ from myodex.rl.config import OffPolicyConfig, PPOConfig, TrainConfig, budget_ite
 # The paper's scene: every physics option where PhysicsConfig.myosuite() differs from the defaults, shipped pre-grasps
 # (derived, so a new physics option cannot be left out of it).
 MYOSUITE_SCENE = tuple(f"{name}={value}" for name, value in asdict(PhysicsConfig.myosuite()).items()
-                       if value != getattr(PhysicsConfig(), name)) + ("pregrasp=shipped",)
+                       if value != getattr(PhysicsConfig(), name)) + ("pregrasp=shipped", "reference_anchor=myosuite")
 
 
 @dataclass(frozen=True)
