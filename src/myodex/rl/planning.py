@@ -1,6 +1,7 @@
 """Demonstrations by trajectory optimisation: action sequences found by the cross-entropy method over a
 piecewise-linear (knot) parameterisation, rolled out in large batches through the batched environment: open loop
-over the whole episode, then optionally refined window by window (receding horizon, ``PlanConfig.receding_window``). The arm's knots start at 0 where action 0 already carries the arm along the reference
+over the whole episode, then optionally refined window by window (receding horizon,
+``PlanConfig.receding_window``). The arm's knots start at 0 where action 0 already carries the arm along the reference
 (``arm_action`` "grasp" or "object", either robot), else at the demonstrated (reference ``robot``) shoulder
 trajectory (MyoHand); the hand's at ``closure`` on the robot's hand-closing actuators (muscles or flexion servos).
 
@@ -72,7 +73,7 @@ class Plan:
     rollouts: int
     seconds: float
     env: dict  # the EnvConfig the plan was made for (asdict)
-    samples: int = 0  # environment steps the search took (0 in plans made before it was recorded)
+    samples: int = 0  # environment steps the search played, each rollout at its full length (0: made before)
 
     def save(self, path: str | Path) -> Path:
         path = Path(path)
