@@ -190,8 +190,9 @@ def test_learning_study_plans_runs_with_env_overrides_and_a_name_pattern():
     spec = importlib.util.spec_from_file_location("learning_study", root / "benchmarks" / "learning.py")
     study = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(study)
+    # the committed runs predate reference_anchor (they track the shipped references), so the study names it
     plan = study.plan(["shaped-grasp-arm-annealed"], ["duck-lift", "stamp-stamp1"], [0], 2_500_000, 10,
-                      ["num_threads=1", "substeps=5"], "collision-mass-annealed-4ms-{task}-s{seed}")
+                      ["num_threads=1", "substeps=5", "reference_anchor=myosuite"], "collision-mass-annealed-4ms-{task}-s{seed}")
     assert [r.name for r in plan.runs] == ["collision-mass-annealed-4ms-duck-lift-s0", "collision-mass-annealed-4ms-stamp-stamp1-s0"]
     assert all(r.job.config.env.substeps == 5 and r.job.config.recipe == "shaped-grasp-arm-annealed" for r in plan.runs)
     record = root / "docs/results/learning/collision-mass-annealed-4ms-duck-lift-s0/config.json"
