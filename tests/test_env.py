@@ -626,8 +626,12 @@ def test_references_that_rest_away_from_the_start_are_moved_onto_it():
     assert np.allclose(anchored._target_pos[:2, 1], start[:2, :3])
     assert np.allclose(np.diff(anchored._target_pos, axis=1), np.diff(shipped._target_pos, axis=1))
     assert np.array_equal(anchored._target_pos[2], shipped._target_pos[2])  # duck-lift within 5 mm: untouched
-    assert np.allclose(anchored._lift_threshold - shipped._lift_threshold,
-                       anchored._target_pos[:, 1, 2] - shipped._target_pos[:, 1, 2])
+    # a moved reference is lifted 2 cm above the start it now rests at: the knife's resting frames are not "lifted"
+    lift = anchored.config.reward.lift_height
+    assert np.allclose(anchored._lift_threshold[:2], anchored._start_height[:2] + lift)
+    assert shipped._lifted_frames[1] == tasks[1].horizon  # floating 35 mm up, every shipped frame read as lifted
+    assert anchored._lifted_frames[1] <= tasks[1].horizon - 20  # the 20 resting frames are not
+    assert anchored._lift_threshold[2] == shipped._lift_threshold[2]
     assert last_resting_frame(tasks[1]) == 20  # the knife's motion rests until step 20, 50 mm from object_init
     # held still at action 0, the knife tracks its resting frames only on the moved reference
     for anchor, resting in (("start", True), ("myosuite", False)):

@@ -102,7 +102,7 @@ class EnvConfig:
     # start: a reference whose resting pose (its first scored frame) lies more than the resting tolerance
     # (5 mm) from where the object starts is moved, as a whole, onto that start (the four wineglass
     # references rest 37 mm inside the table; knife-lift, fryingpan-cook2, cylindersmall-lift and hand-pass1
-    # rest 27-50 mm away from their object_init); myosuite: the references as shipped
+    # rest 28-50 mm away from their object_init); myosuite: the references as shipped
     reference_anchor: Literal["start", "myosuite"] = "start"
     approach_steps: int = 25  # 20 ms steps of the planned approach (reset="approach")
     approach_lift: float = 0.05  # m the rest posture's shoulder is raised above the pre-grasp

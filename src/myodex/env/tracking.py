@@ -219,7 +219,8 @@ class TrackingBatch:
             quat.append(q)
             hand.append(ref.hand_qpos_at(steps * CONTROL_DT))
             init_qpos.append(start)
-            lift.append(ref.init_object_pos[2] + offset[2] + self.config.reward.lift_height)
+            rest_height = p[1, 2] + offset[2] if offset.any() else ref.init_object_pos[2]  # moved: it rests at the start
+            lift.append(rest_height + self.config.reward.lift_height)
         self._target_pos, self._target_quat = np.array(pos), np.array(quat)
         # (tasks, steps, 29) demonstrated MyoHand joints (reference `robot`; only MyoHand features use them), as
         # given (myosuite's pose term) and clipped into the joint ranges: on the scored frames the references
