@@ -945,3 +945,35 @@ def test_the_imitation_term_pulls_the_policy_back_to_its_plans(tmp_path, monkeyp
         _tiny(ppo=ppo)
     with pytest.raises(ValueError, match="imitation_decay in"):
         PPOConfig(imitation_decay=0.0)
+
+
+def test_action_plan_makes_action_zero_play_the_plan_and_the_policy_a_residual_on_it(tmp_path, monkeypatch):
+    from myodex.env.plans import Plan
+    from myodex.rl.planning import check_action_plans
+    from myodex.rl.recipes import get_recipe
+
+    task, env = get_task("duck-lift"), get_recipe("start").env_config().for_evaluation()
+    rng = np.random.default_rng(0)
+    actions = np.clip(0.3 * rng.standard_normal((20, 45)), -1, 1)  # shorter than the episode: its last one is held
+    plan = Plan(task.name, actions.astype(np.float32), 0.0, 0.0, 0.0, 0.0, 1, 0.0, dataclasses.asdict(env))
+    plan.save(tmp_path / "plans" / "duck.npz")
+    monkeypatch.chdir(tmp_path)  # relative paths are read from the working directory
+    planned = TrackingBatch([task] * 2, dataclasses.replace(env, action_plan="plans"))  # a directory of plans
+    direct = TrackingBatch([task] * 2, env)
+    residual = np.zeros((2, 45))
+    residual[1, 10:] = 0.2  # env 1 adds a residual to the plan
+    for step in range(30):
+        played = actions[min(step, len(actions) - 1)].astype(float)
+        planned.step(residual)
+        direct.step(np.stack([played, np.clip(played + residual[1], -1, 1)]))
+        np.testing.assert_allclose(planned.backend.qpos, direct.backend.qpos, atol=1e-6)
+    assert np.abs(planned.backend.qpos[0] - planned.backend.qpos[1]).max() > 1e-3  # the residual acted
+
+    check_action_plans(dataclasses.replace(env, action_plan="plans/duck.npz"))  # made under these settings
+    with pytest.raises(ValueError, match=r"other environment settings \(env.reward.effort_scale\)"):
+        check_action_plans(dataclasses.replace(env, action_plan="plans/duck.npz",
+                                               reward=dataclasses.replace(env.reward, effort_scale=0.5)))
+    with pytest.raises(ValueError, match="has no plan for mouse-lift .*myodex plan mouse-lift"):
+        TrackingBatch([get_task("mouse-lift")], dataclasses.replace(env, action_plan="plans"))
+    with pytest.raises(ValueError, match="no such file or directory"):
+        TrackingBatch([task], dataclasses.replace(env, action_plan="nowhere.npz"))

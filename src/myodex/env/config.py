@@ -94,6 +94,12 @@ class EnvConfig:
     # state). At action 0 the MyoHand's critically damped servos (tau 0.12-0.13 s, 6 policy steps) trail the mug's
     # path by up to 0.77 rad without it, 0.09 rad with it (benchmarks/arm_servo_lag.py).
     arm_feedforward: Literal["none", "velocity"] = "none"
+    # A plan file (myodex plan) or a directory of them, one per task: action 0 plays the plan's action at each
+    # step (its last past its end) and the policy's action is a residual on it, clipped to [-1, 1], so a policy at
+    # mean 0 scores what the plan scores from t = 0 (a behaviour-cloned plan does not: its small errors compound
+    # through the contacts). Plans are open loop: they must be made under this configuration (training checks it).
+    # Relative paths are read from the working directory. "": none.
+    action_plan: str = ""
     observe_activations: bool = False  # append the 39 muscle activations to the observation (myosuite does)
     reset: Literal["pregrasp", "approach"] = "pregrasp"  # approach: planned free-space reach first
     # repaired: inside joint ranges, out of object and table; repaired-hand: the first repair (wrist and

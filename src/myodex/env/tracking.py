@@ -24,6 +24,7 @@ from myodex.env.kinematics import BodyKinematics, minimum_jerk, object_following
 from myodex.env.muscle_hold import (RESTING_TOLERANCE, grasp_start_levels, grasp_starts, last_resting_frame,
                                     task_hold_activations)
 from myodex.env.observation import NUM_ARM, ObservationLayout, build_observation
+from myodex.env.plans import load_plans
 from myodex.env.reward import reward_terms
 from myodex.robots import ARM_ROOT_JOINT, ROBOTS, get_robot
 from myodex.tasks import CONTROL_DT, Task
@@ -256,6 +257,20 @@ class TrackingBatch:
             if self.config.arm_feedforward == "velocity":
                 arm = arm + self._arm_servo_lag * np.gradient(arm, CONTROL_DT, axis=1)
             self._arm_base = np.clip(arm, self._arm_ctrl_range[:, 0], self._arm_ctrl_range[:, 1])
+        if self.config.action_plan:  # (tasks, steps, actions) what action 0 plays at each step
+            plans = load_plans(self.config.action_plan)
+            self._plan_actions = np.array([self._plan_for(plans, task, steps.size) for task in self.unique_tasks])
+
+    def _plan_for(self, plans: dict, task: Task, steps: int) -> np.ndarray:
+        """(steps, actions) ``action_plan``'s actions for ``task``, its last one held past its end."""
+        if task.name not in plans:
+            raise ValueError(f"action_plan {self.config.action_plan!r} has no plan for {task.name} (it plans "
+                             f"{', '.join(sorted(plans))}); make one with myodex plan {task.name}")
+        actions = np.asarray(plans[task.name].actions, dtype=float)
+        if actions.ndim != 2 or actions.shape[1] != self.action_size or not np.isfinite(actions).all():
+            raise ValueError(f"action_plan's plan for {task.name} has actions of shape {actions.shape}; the "
+                             f"{self.robot.name} takes {self.action_size} finite actions per step")
+        return actions[np.minimum(np.arange(steps), len(actions) - 1)]
 
     def _reference_offset(self, start_qpos: np.ndarray, target_pos: np.ndarray) -> np.ndarray:
         """(3,) what ``reference_anchor="start"`` adds to a reference's positions: the object's start minus the
@@ -386,13 +401,16 @@ class TrackingBatch:
 
     def controls(self, actions: np.ndarray) -> np.ndarray:
         """Map actions in [-1, 1] to MuJoCo controls: shoulder position targets and muscle excitations
-        (MyoHand) or joint position targets (Adroit)."""
+        (MyoHand) or joint position targets (Adroit); with ``action_plan``, the plan's action at each env's step
+        plus ``actions``."""
         actions = np.asarray(actions, dtype=float)
         if actions.shape != (self.num_envs, self.action_size):
             raise ValueError(f"actions must have shape ({self.num_envs}, {self.action_size}), got {actions.shape}")
         if not np.isfinite(actions).all():
             bad = np.unique(np.argwhere(~np.isfinite(actions))[:, 0])
             raise ValueError(f"non-finite action for environment(s) {bad.tolist()}")
+        if self.config.action_plan:
+            actions = actions + self._plan_actions[self.task_index, np.minimum(self.step_count, self._plan_actions.shape[1] - 1)]
         actions = np.clip(actions, -1.0, 1.0)
         return self._muscle_controls(actions) if self.robot.muscles else self._position_controls(actions)
 

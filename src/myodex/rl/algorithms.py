@@ -63,17 +63,31 @@ def build_model(env, config: TrainConfig):
             seed=config.seed, device="cpu", verbose=0,
         )
         reset_log_std(model, ppo)
-        return model
-    off = config.off_policy
-    options = {"policy_delay": off.policy_delay} if config.algorithm == "crossq" else {"tau": off.tau}
-    return cls(
-        "MlpPolicy", env,
-        learning_rate=off.learning_rate, buffer_size=off.buffer_size, learning_starts=off.learning_starts,
-        batch_size=off.batch_size, gamma=off.gamma, train_freq=off.train_freq, gradient_steps=off.gradient_steps,
-        ent_coef=off.ent_coef if off.ent_coef.startswith("auto") else float(off.ent_coef),
-        policy_kwargs={"net_arch": {"pi": list(off.policy_layers), "qf": list(off.critic_layers)}},
-        seed=config.seed, device="cpu", verbose=0, **options,
-    )
+    else:
+        off = config.off_policy
+        options = {"policy_delay": off.policy_delay} if config.algorithm == "crossq" else {"tau": off.tau}
+        model = cls(
+            "MlpPolicy", env,
+            learning_rate=off.learning_rate, buffer_size=off.buffer_size, learning_starts=off.learning_starts,
+            batch_size=off.batch_size, gamma=off.gamma, train_freq=off.train_freq, gradient_steps=off.gradient_steps,
+            ent_coef=off.ent_coef if off.ent_coef.startswith("auto") else float(off.ent_coef),
+            policy_kwargs={"net_arch": {"pi": list(off.policy_layers), "qf": list(off.critic_layers)}},
+            seed=config.seed, device="cpu", verbose=0, **options,
+        )
+    if config.env.action_plan:
+        zero_action_mean(model)
+    return model
+
+
+def zero_action_mean(model) -> None:
+    """Zero the layer that outputs the action mean, so the mean is exactly 0 at every input (residual policy
+    learning's start). With ``EnvConfig.action_plan`` action 0 plays the plan, and an open-loop plan is fragile: SB3's
+    small initial output (orthogonal init, gain 0.01: a few hundredths) cut the Adroit duck plan's S from 0.761 to
+    0.373. The gradients of the zeroed weights are not zero, so the mean still learns."""
+    layer = model.policy.action_net if hasattr(model.policy, "action_net") else model.actor.mu
+    with torch.no_grad():
+        layer.weight.zero_()
+        layer.bias.zero_()
 
 
 def reset_log_std(model, ppo: PPOConfig) -> None:

@@ -14,14 +14,13 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import json
 import time
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import numpy as np
 
 from myodex.env.config import EnvConfig
+from myodex.env.plans import Plan, load_plans
 from myodex.env.rollout import rollout
 from myodex.env.tracking import NUM_ARM, TrackingBatch
 from myodex.robots import get_robot
@@ -62,33 +61,22 @@ class PlanConfig:
             raise ValueError(f"plan elites ({self.elites}) cannot exceed the population ({self.population})")
 
 
-@dataclass
-class Plan:
-    task: str
-    actions: np.ndarray  # (horizon, 45)
-    success: float
-    max_lift: float
-    lifted_success: float
-    score: float
-    rollouts: int
-    seconds: float
-    env: dict  # the EnvConfig the plan was made for (asdict)
-    samples: int = 0  # environment steps the search played, each rollout at its full length (0: made before)
+def check_plan_settings(plan: Plan, env: EnvConfig) -> None:
+    """A plan is open loop, so it does what it scored only where it was made: ``env``'s evaluation settings must be
+    the plan's (a setting the plan's metadata predates reads as it was then: ``stored_env_config``)."""
+    from myodex.rl.config import config_differences, stored_env_config
 
-    def save(self, path: str | Path) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        meta = {k: v for k, v in asdict(self).items() if k != "actions"}
-        np.savez_compressed(path, actions=self.actions, meta=json.dumps(meta))
-        return path
+    differing = config_differences({"env": asdict(stored_env_config(plan.env))}, {"env": asdict(env.for_evaluation())})
+    if differing:
+        raise ValueError(f"the plan for {plan.task} was made with other environment settings ({', '.join(differing)}); "
+                         f"make it again with this run's --recipe and --env (myodex plan)")
 
-    @classmethod
-    def load(cls, path: str | Path) -> "Plan":
-        try:
-            with np.load(path) as data:
-                return cls(actions=data["actions"], **json.loads(str(data["meta"])))
-        except (OSError, KeyError, ValueError) as error:
-            raise ValueError(f"{path}: not a myodex plan ({error})") from None
+
+def check_action_plans(env: EnvConfig) -> None:
+    """``env.action_plan``'s plans were made under ``env`` without it (they are what the policy's residual adds to)."""
+    if env.action_plan:
+        for plan in load_plans(env.action_plan).values():
+            check_plan_settings(plan, dataclasses.replace(env, action_plan=""))
 
 
 def replay_plan(plan: Plan, env: EnvConfig, copies: int = 1, noise: float = 0.0,
@@ -97,14 +85,10 @@ def replay_plan(plan: Plan, env: EnvConfig, copies: int = 1, noise: float = 0.0,
     t = 0 under ``env``'s evaluation settings, which must be the ones it was made for (a plan is open loop:
     elsewhere it does something else). ``copies`` - 1 more replays play the plan with Gaussian action noise
     ``noise`` (DART's perturbed demonstrations): states beside the plan's, labelled with its action at that step."""
-    from myodex.rl.config import config_differences, stored_env_config
     from myodex.tasks import get_task
 
     evaluated = env.for_evaluation()
-    differing = config_differences({"env": asdict(stored_env_config(plan.env))}, {"env": asdict(evaluated)})
-    if differing:
-        raise ValueError(f"the plan for {plan.task} was made with other environment settings ({', '.join(differing)}); "
-                         f"make it again with this run's --recipe and --env (myodex plan)")
+    check_plan_settings(plan, evaluated)
     batch = TrackingBatch([get_task(plan.task)] * copies, evaluated, seed=seed)
     batch.reset(np.arange(copies))
     rng = np.random.default_rng(seed)

@@ -277,7 +277,10 @@ def _resume_or_build(config: TrainConfig, run: RunDirectory) -> _Session:
     """The run's latest checkpoint (model, normalisation, iteration, wall time), or a new model
     (from the prior for a fine-tuning); metrics rows past that point are dropped. A new run's wall time includes
     planning and cloning its demonstrations."""
+    from myodex.rl.planning import check_action_plans
+
     began = time.perf_counter()
+    check_action_plans(config.env)
     env = make_training_env(config)
     latest = run.latest_checkpoint()
     if latest is not None:
