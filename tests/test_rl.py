@@ -405,6 +405,27 @@ def test_receding_refinement_never_scores_below_its_plan_and_counts_its_samples(
         PlanConfig(receding_window=-5)
 
 
+def test_robust_plan_scores_average_noisy_copies_and_report_the_noise_free_episode():
+    from myodex.rl.planning import PlanConfig, score_candidates, score_sequences
+    from myodex.rl.recipes import get_recipe
+
+    task, env = get_task("duck-lift"), get_recipe("start").env_config().for_evaluation()
+    config = PlanConfig(population=2, elites=1, action_noise=0.3, noise_copies=3)
+    candidates = np.zeros((2, task.horizon, 45))
+    candidates[1, :, 6:] = 0.3  # a squeeze on every muscle
+    score, metrics = score_candidates(TrackingBatch([task] * 6, env), candidates, config, np.random.default_rng(7))
+    noise = 0.3 * np.random.default_rng(7).standard_normal((3, task.horizon, 45))
+    noise[0] = 0.0
+    played = np.clip(np.repeat(candidates, 3, axis=0) + np.tile(noise, (2, 1, 1)), -1, 1)
+    each, each_metrics = score_sequences(TrackingBatch([task] * 6, env), played, config)
+    np.testing.assert_allclose(score, each.reshape(2, 3).mean(axis=1))
+    assert not np.allclose(each[0], each[1:3])  # the noise changed the copies' episodes
+    clean, clean_metrics = score_sequences(TrackingBatch([task] * 2, env), candidates, config)
+    assert [m["success"] for m in metrics] == [m["success"] for m in clean_metrics]  # copy 0 is noise-free
+    with pytest.raises(ValueError, match="action_noise .* and noise_copies .* go together"):
+        PlanConfig(action_noise=0.05)
+
+
 def test_diverged_network_stops_with_a_clear_error(tmp_path, trained_run):
     import torch
 

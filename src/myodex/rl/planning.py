@@ -49,14 +49,24 @@ class PlanConfig:
     receding_iterations: int = 8
     receding_knots: int = 4  # residual knots over a window
     receding_std: float = 0.1  # initial std of the residual knots (action units)
+    # Robust scoring: every candidate is played ``noise_copies`` times, all but the first with Gaussian action noise
+    # of std ``action_noise`` added at every step (the same draws for every candidate: common random numbers), and
+    # scored by the mean. A plan scored noise-free alone can be a knife edge through the contacts: the Adroit duck's
+    # receding plan (S 0.761) scores 0.337 with noise of std 0.01 and 0.084 with 0.05, the exploration a residual
+    # policy on it trains with (docs/adroit.md). Costs ``noise_copies`` times the rollouts.
+    action_noise: float = 0.0
+    noise_copies: int = 1
 
     def __post_init__(self):
         for name in ("knots", "population", "elites", "iterations", "receding_stride", "receding_iterations",
-                     "receding_knots"):
+                     "receding_knots", "noise_copies"):
             if getattr(self, name) < 1:
                 raise ValueError(f"plan {name} must be at least 1, got {getattr(self, name)}")
         if self.receding_window < 0:
             raise ValueError(f"plan receding_window must be 0 (no refinement) or a number of steps, got {self.receding_window}")
+        if self.action_noise < 0 or (self.action_noise > 0) != (self.noise_copies > 1):
+            raise ValueError(f"plan action_noise (a std >= 0) and noise_copies (>= 2 with noise, 1 without) go together, "
+                             f"got action_noise={self.action_noise}, noise_copies={self.noise_copies}")
         if self.elites > self.population:
             raise ValueError(f"plan elites ({self.elites}) cannot exceed the population ({self.population})")
 
@@ -162,13 +172,29 @@ def score_sequences(batch: TrackingBatch, actions: np.ndarray, config: PlanConfi
     return score, metrics
 
 
+def score_candidates(batch: TrackingBatch, actions: np.ndarray, config: PlanConfig,
+                     rng: np.random.Generator) -> tuple[np.ndarray, list[dict]]:
+    """(P,) scores of P candidate (horizon, A) sequences and the episode metrics of each played noise-free:
+    ``score_sequences`` on ``config.noise_copies`` copies of each (``batch`` holds P x copies envs), the copies after
+    the first with ``config.action_noise``, averaged (``PlanConfig``, robust scoring)."""
+    copies = config.noise_copies
+    if copies == 1:
+        return score_sequences(batch, actions, config)
+    noise = config.action_noise * rng.standard_normal((copies,) + actions.shape[1:])
+    noise[0] = 0.0
+    played = np.clip(np.repeat(actions, copies, axis=0) + np.tile(noise, (len(actions), 1, 1)), -1.0, 1.0)
+    score, metrics = score_sequences(batch, played, config)
+    return score.reshape(len(actions), copies).mean(axis=1), metrics[::copies]
+
+
 def cem_search(batch: TrackingBatch, shoulder_guess: np.ndarray, config: PlanConfig, log=None,
                label: str = "") -> tuple[float, np.ndarray, dict]:
     """Open-loop CEM: each env of ``batch`` plays its own knot sequence from its reset for
     ``len(shoulder_guess)`` steps; the knots start at ``shoulder_guess`` ((steps, 6) arm actions) and
     ``config.closure`` on the robot's hand-closing actuators. Returns the best score, its (steps, actions)
-    sequence and its episode metrics."""
+    sequence and its episode metrics (``batch`` holds ``population`` x ``noise_copies`` envs: ``score_candidates``)."""
     rng = np.random.default_rng(config.seed)
+    noise_rng = np.random.default_rng([config.seed, 2])
     horizon = len(shoulder_guess)
     knot_at = np.round(np.linspace(0, horizon - 1, config.knots)).astype(int)
     mean = np.zeros((config.knots, batch.action_size))
@@ -181,7 +207,7 @@ def cem_search(batch: TrackingBatch, shoulder_guess: np.ndarray, config: PlanCon
         knots = np.clip(mean + std * rng.standard_normal((config.population,) + mean.shape), -1.0, 1.0)
         knots[0] = mean  # the current mean is always evaluated
         actions = _expand(knots, horizon)
-        score, metrics = score_sequences(batch, actions, config)
+        score, metrics = score_candidates(batch, actions, config, noise_rng)
         order = np.argsort(score)[::-1]
         if score[order[0]] > best_score:
             best_score, best_actions, best_metrics = float(score[order[0]]), actions[order[0]], metrics[order[0]]
@@ -203,6 +229,7 @@ def refine_receding(batch: TrackingBatch, actions: np.ndarray, config: PlanConfi
     window scores worse than the plan it started from. Returns the refined plan's full score, the plan, its episode
     metrics, and the rollouts (most of them partial) and environment steps the refinement took."""
     rng = np.random.default_rng(config.seed + 1)
+    noise_rng = np.random.default_rng([config.seed, 3])
     plan, horizon, rollouts, steps = actions.astype(float).copy(), len(actions), 0, 0
     for start in range(0, horizon, config.receding_stride):
         end = min(start + config.receding_window, horizon)
@@ -214,8 +241,8 @@ def refine_receding(batch: TrackingBatch, actions: np.ndarray, config: PlanConfi
             residual[0] = mean  # zero in the first iteration: the plan as it stands
             candidates = np.repeat(plan[None, :end], config.population, axis=0)
             candidates[:, start:end] = np.clip(candidates[:, start:end] + _expand(residual, end - start), -1.0, 1.0)
-            score, _ = score_sequences(batch, candidates, config)
-            rollouts, steps = rollouts + config.population, steps + config.population * end
+            score, _ = score_candidates(batch, candidates, config, noise_rng)
+            rollouts, steps = rollouts + batch.num_envs, steps + batch.num_envs * end
             order = np.argsort(score)[::-1]
             if score[order[0]] > best_score:
                 best_score, best_window = float(score[order[0]]), candidates[order[0], start:end].copy()
@@ -226,7 +253,7 @@ def refine_receding(batch: TrackingBatch, actions: np.ndarray, config: PlanConfi
             log(f"{label} receding window {start}-{end}: score to step {end} {best_score:.1f}")
         if end == horizon:
             break
-    score, metrics = score_sequences(batch, np.repeat(plan[None], batch.num_envs, axis=0), config)
+    score, metrics = score_candidates(batch, np.repeat(plan[None], config.population, axis=0), config, noise_rng)
     return float(score[0]), plan, metrics[0], rollouts + batch.num_envs, steps + batch.num_envs * horizon
 
 
@@ -237,10 +264,10 @@ def plan_task(task: Task, env: EnvConfig | None = None, config: PlanConfig = Pla
     ``config.receding_window`` asks for it (kept only where it scores higher); returns the best sequence and its
     metrics."""
     env = (env or EnvConfig()).for_evaluation()
-    batch = TrackingBatch([task] * config.population, env, seed=config.seed)
+    batch = TrackingBatch([task] * (config.population * config.noise_copies), env, seed=config.seed)
     start = time.perf_counter()
     score, actions, metrics = cem_search(batch, arm_guess(batch, task), config, log, task.name)
-    rollouts = config.iterations * config.population
+    rollouts = config.iterations * batch.num_envs
     samples = rollouts * task.horizon
     if config.receding_window:
         refined_score, refined, refined_metrics, more_rollouts, more_samples = refine_receding(
