@@ -998,3 +998,18 @@ def test_action_plan_makes_action_zero_play_the_plan_and_the_policy_a_residual_o
         TrackingBatch([get_task("mouse-lift")], dataclasses.replace(env, action_plan="plans"))
     with pytest.raises(ValueError, match="no such file or directory"):
         TrackingBatch([task], dataclasses.replace(env, action_plan="nowhere.npz"))
+
+    # a new policy on the plan starts with its mean exactly 0, so its first evaluation is the plan's episode
+    replay = TrackingBatch([task], dataclasses.replace(env, action_plan="plans"))
+    for _ in range(task.horizon):
+        if (replay.step(np.zeros((1, 45))).terminated[0]):
+            break
+    training_env = dataclasses.replace(get_recipe("start").env_config(), action_plan="plans")
+    train(_tiny(iterations=1, tasks=task.name, env=training_env), tmp_path / "run", progress=False)
+    first = [r for r in RunDirectory(tmp_path / "run").read_metrics() if r["iteration"] == 0 and r["mode"] == "deterministic"]
+    played = replay.episode_metrics(0)
+    assert (first[0]["success"], first[0]["episode_length"]) == (pytest.approx(played["success"]), played["episode_length"])
+    assert first[0]["return"] == pytest.approx(played["return"], rel=1e-9)  # a mean off 0 by 0.01 changes it
+    with pytest.raises(ValueError, match="other environment settings"):
+        train(_tiny(iterations=1, tasks=task.name, env=dataclasses.replace(training_env, substeps=5)), tmp_path / "other",
+              progress=False)
