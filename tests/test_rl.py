@@ -984,10 +984,10 @@ def test_action_plan_makes_action_zero_play_the_plan_and_the_policy_a_residual_o
     residual = np.zeros((2, 45))
     residual[1, 10:] = 0.2  # env 1 adds a residual to the plan
     for step in range(30):
-        played = actions[min(step, len(actions) - 1)].astype(float)
+        played = plan.actions[min(step, len(actions) - 1)].astype(float)  # as stored: float32
         planned.step(residual)
         direct.step(np.stack([played, np.clip(played + residual[1], -1, 1)]))
-        np.testing.assert_allclose(planned.backend.qpos, direct.backend.qpos, atol=1e-6)
+        np.testing.assert_allclose(planned.backend.qpos, direct.backend.qpos, rtol=0, atol=1e-12)
     assert np.abs(planned.backend.qpos[0] - planned.backend.qpos[1]).max() > 1e-3  # the residual acted
 
     check_action_plans(dataclasses.replace(env, action_plan="plans/duck.npz"))  # made under these settings

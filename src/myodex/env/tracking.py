@@ -24,7 +24,7 @@ from myodex.env.kinematics import BodyKinematics, minimum_jerk, object_following
 from myodex.env.muscle_hold import (RESTING_TOLERANCE, grasp_start_levels, grasp_starts, last_resting_frame,
                                     task_hold_activations)
 from myodex.env.observation import NUM_ARM, ObservationLayout, build_observation
-from myodex.env.plans import load_plans
+from myodex.env.plans import Plan, load_plans
 from myodex.env.reward import reward_terms
 from myodex.robots import ARM_ROOT_JOINT, ROBOTS, get_robot
 from myodex.tasks import CONTROL_DT, Task
@@ -261,7 +261,7 @@ class TrackingBatch:
             plans = load_plans(self.config.action_plan)
             self._plan_actions = np.array([self._plan_for(plans, task, steps.size) for task in self.unique_tasks])
 
-    def _plan_for(self, plans: dict, task: Task, steps: int) -> np.ndarray:
+    def _plan_for(self, plans: dict[str, Plan], task: Task, steps: int) -> np.ndarray:
         """(steps, actions) ``action_plan``'s actions for ``task``, its last one held past its end."""
         if task.name not in plans:
             raise ValueError(f"action_plan {self.config.action_plan!r} has no plan for {task.name} (it plans "

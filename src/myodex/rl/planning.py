@@ -97,8 +97,8 @@ def replay_plan(plan: Plan, env: EnvConfig, copies: int = 1, noise: float = 0.0,
     ``noise`` (DART's perturbed demonstrations): states beside the plan's, labelled with its action at that step."""
     from myodex.tasks import get_task
 
+    check_plan_settings(plan, env)
     evaluated = env.for_evaluation()
-    check_plan_settings(plan, evaluated)
     batch = TrackingBatch([get_task(plan.task)] * copies, evaluated, seed=seed)
     batch.reset(np.arange(copies))
     rng = np.random.default_rng(seed)
