@@ -16,7 +16,7 @@ from myodex.rl import CheckpointError, ConfigMismatchError, PPOConfig, RunDirect
 from myodex.overrides import apply_overrides
 from myodex.rl.config import config_differences
 from myodex.rl.evaluation import MODES
-from myodex.rl.run_dir import METRIC_COLUMNS
+from myodex.rl.run_dir import METRIC_COLUMNS, resolve_checkpoint
 from myodex.tasks import get_task, resolve_tasks
 from pngcheck import read_png
 
@@ -83,6 +83,52 @@ def test_run_directory_contract(trained_run):
     assert sorted(run.checkpoints()) == [1, 2]
     assert run.latest_checkpoint() == run.checkpoint_path(2)
     assert any(p.name.startswith("events.out.tfevents") for p in run.tensorboard_dir.rglob("*"))
+
+
+def _mean_deterministic_success(run: RunDirectory) -> dict[int, float]:
+    by_iteration: dict[int, list[float]] = {}
+    for row in run.read_metrics():
+        if row["mode"] == "deterministic":
+            by_iteration.setdefault(row["iteration"], []).append(row["success"])
+    return {it: float(np.mean(s)) for it, s in by_iteration.items()}
+
+
+def test_best_checkpoint_is_the_highest_evaluation_and_survives_pruning(tmp_path):
+    run = RunDirectory(tmp_path)
+    run.checkpoint_dir.mkdir(parents=True)
+    for it in (1, 2, 3, 4):
+        run.checkpoint_path(it).write_bytes(b"x")
+    assert run.mark_best(1, 0.6) and not run.mark_best(2, 0.6) and not run.mark_best(3, 0.2)  # ties keep the earlier
+    run.mark_latest(4, keep=1, milestones=())
+    assert sorted(run.checkpoints()) == [1, 4]  # 2 and 3 pruned, the best kept
+    assert run.mark_best(4, 0.9)
+    run.checkpoint_path(5).write_bytes(b"x")
+    run.mark_latest(5, keep=1, milestones=())
+    assert sorted(run.checkpoints()) == [4, 5]  # the old best is an ordinary checkpoint again
+    run.best_path.write_text("{")
+    with pytest.raises(CheckpointError, match="best.json: unreadable"):
+        run.best()
+
+    # In training: best.json follows the evaluations, kept with keep_checkpoints=1, resolvable as RUN/best, and a
+    # resume re-checks the resumed iteration (a kill between its checkpoint and best.json).
+    trained = tmp_path / "trained"
+    train(_tiny(iterations=2, keep_checkpoints=1), trained, progress=False)
+    trained_run = RunDirectory(trained)
+    scores = _mean_deterministic_success(trained_run)
+    best = trained_run.best()
+    assert best["success"] == max(scores[1], scores[2])
+    assert best["iteration"] == (1 if scores[1] >= scores[2] else 2)
+    assert resolve_checkpoint(trained / "best") == trained_run.checkpoint_path(best["iteration"])
+    assert resolve_checkpoint(trained) == trained_run.checkpoint_path(2)
+    trained_run.best_path.write_text(json.dumps({"iteration": 1, "file": "iter_1.zip", "success": -1.0}))
+    train(_tiny(iterations=3, keep_checkpoints=1), trained, progress=False)
+    scores = _mean_deterministic_success(trained_run)
+    best = trained_run.best()
+    assert best["success"] == max(scores[2], scores[3])
+    assert best["iteration"] == (2 if scores[2] >= scores[3] else 3) and trained_run.checkpoint_path(best["iteration"]).exists()
+    RunDirectory(tmp_path / "fresh").prepare(_tiny().to_dict())
+    with pytest.raises(CheckpointError, match="no best checkpoint yet"):
+        resolve_checkpoint(tmp_path / "fresh" / "best")
 
 
 def test_resume_continues_without_losing_or_duplicating_rows(tmp_path):

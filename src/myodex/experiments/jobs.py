@@ -310,10 +310,15 @@ def relative_to_root(path: str, run_dir: str | Path) -> str:
 def _train(config: TrainConfig, run_dir: Path, progress: bool) -> JobOutcome:
     from myodex.rl import train
 
+    from myodex.rl.run_dir import RunDirectory
+
     result = train(config, run_dir, progress=progress)
+    best = RunDirectory(result.run_dir).best()
+    best_note = (f"; best: iteration {best['iteration']}, det S {best['success']:.3f} ({result.run_dir}/best)"
+                 if best else "")
     return JobOutcome(f"run {result.run_dir}: {result.iteration} iterations "
                       f"({result.iteration * config.ppo.samples_per_iteration:,} samples), "
-                      f"{result.wall_time_s:.0f} s of training", result.final_metrics)
+                      f"{result.wall_time_s:.0f} s of training{best_note}", result.final_metrics)
 
 
 def _single_task(name: str) -> str:

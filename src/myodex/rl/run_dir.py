@@ -5,6 +5,8 @@
     tensorboard/              SB3 losses, per-task training and evaluation metrics
     checkpoints/iter_<N>.zip  see myodex.rl.checkpoint
     checkpoints/latest.json   {"iteration": N, "file": "iter_<N>.zip"}
+    checkpoints/best.json     {"iteration": N, "file": "iter_<N>.zip", "success": S}: the checkpoint whose
+                              evaluation had the highest mean deterministic S (kept through pruning)
 
 Crash safety: checkpoints and the pointer are written atomically, metrics rows are fsynced as
 they are appended, and on resume every row newer than the checkpoint is dropped (those iterations
@@ -45,6 +47,7 @@ class RunDirectory:
         self.checkpoint_dir = self.path / "checkpoints"
         self.tensorboard_dir = self.path / "tensorboard"
         self.latest_path = self.checkpoint_dir / "latest.json"
+        self.best_path = self.checkpoint_dir / "best.json"
 
     # ------------------------------------------------------------------ config
     def prepare(self, config: dict[str, Any], upgrade: Callable[[dict], dict] | None = None) -> None:
@@ -102,11 +105,45 @@ class RunDirectory:
         return path
 
     def mark_latest(self, iteration: int, keep: int, milestones: Iterable[int]) -> None:
-        """Point at ``iter_<iteration>.zip`` and prune periodic checkpoints beyond the newest ``keep``."""
+        """Point at ``iter_<iteration>.zip`` and prune periodic checkpoints beyond the newest ``keep``
+        (never a milestone or the best one)."""
         write_atomic(self.latest_path, json.dumps({"iteration": iteration, "file": self.checkpoint_path(iteration).name}).encode())
-        periodic = [it for it in self.checkpoints() if it not in set(milestones) and it <= iteration]
+        best = self.best()
+        kept = set(milestones) | ({best["iteration"]} if best else set())
+        periodic = [it for it in self.checkpoints() if it not in kept and it <= iteration]
         for it in periodic[:-keep]:
             self.checkpoint_path(it).unlink(missing_ok=True)
+
+    def best(self) -> dict[str, Any] | None:
+        """The best evaluated checkpoint's pointer (``best.json``), or None before the first."""
+        if not self.best_path.exists():
+            return None
+        try:
+            pointer = json.loads(self.best_path.read_text())
+            return {"iteration": int(pointer["iteration"]), "file": str(pointer["file"]),
+                    "success": float(pointer["success"])}
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as error:
+            raise CheckpointError(f"{self.best_path}: unreadable pointer ({error}); delete it (the next better "
+                                  "evaluation writes it again)") from None
+
+    def best_checkpoint(self) -> Path | None:
+        best = self.best()
+        if best is None:
+            return None
+        path = self.checkpoint_dir / best["file"]
+        if not path.exists():
+            raise CheckpointError(f"{self.best_path} points to {path}, which does not exist")
+        return path
+
+    def mark_best(self, iteration: int, success: float) -> bool:
+        """Point ``best.json`` at ``iter_<iteration>.zip`` if its evaluation beats the best so far (ties keep
+        the earlier); returns whether it did. The checkpoint must exist."""
+        best = self.best()
+        if best is not None and success <= best["success"]:
+            return False
+        pointer = {"iteration": iteration, "file": self.checkpoint_path(iteration).name, "success": success}
+        write_atomic(self.best_path, json.dumps(pointer).encode())
+        return True
 
     # ------------------------------------------------------------------ metrics
     def read_metrics(self) -> list[dict[str, Any]]:
@@ -151,13 +188,20 @@ class RunDirectory:
 
 
 def resolve_checkpoint(path: str | Path) -> Path:
-    """A checkpoint file, a run directory / its checkpoints folder meaning its latest checkpoint, or
-    the name of a shipped policy (``myodex.rl.priors``; an existing path of that name wins)."""
+    """A checkpoint file, a run directory / its checkpoints folder meaning its latest checkpoint,
+    ``RUN/best`` meaning the run's best evaluated checkpoint, or the name of a shipped policy
+    (``myodex.rl.priors``; an existing path of that name wins)."""
     from myodex.rl.priors import is_shipped_name, shipped_path
 
     if is_shipped_name(path):
         return shipped_path(str(path))
     path = Path(path)
+    if path.name == "best" and not path.exists() and (path.parent / "config.json").exists():
+        best = RunDirectory(path.parent).best_checkpoint()
+        if best is None:
+            raise CheckpointError(f"{path.parent}: no best checkpoint yet (no {RunDirectory(path.parent).best_path}: "
+                                  "it is written at the first checkpoint of an evaluated iteration)")
+        return best
     if path.is_dir():
         run = RunDirectory(path.parent if path.name == "checkpoints" else path)
         latest = run.latest_checkpoint()

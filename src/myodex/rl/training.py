@@ -365,6 +365,15 @@ def _checkpoint(session: _Session) -> None:
     session.run.mark_latest(iteration, config.keep_checkpoints, config.checkpoint_at)
 
 
+def _keep_best(session: _Session, rows: list[dict[str, Any]]) -> None:
+    """Point best.json at this iteration's checkpoint if its evaluation (``rows``, possibly none) has the
+    highest mean deterministic S so far: a policy can lose what it learned (a solved duck-lift fell from
+    0.985 to 0.716 over its last 1.2M samples), and the checkpoints that held it would be pruned."""
+    success = [r["success"] for r in rows if r["mode"] == "deterministic"]
+    if success:
+        session.run.mark_best(session.iteration, float(np.mean(success)))
+
+
 def _replay_buffer_path(run: RunDirectory, iteration: int) -> Path:
     return run.path / f"replay_buffer_iter_{iteration}.pkl"
 
@@ -419,6 +428,8 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
         if bar is not None:
             bar.write(_summary(session.iteration, spi, final_rows))
     monitor.decay_start = _decay_start(config, run, None, bar)
+    if session.resumed:  # a kill between the checkpoint and best.json
+        _keep_best(session, [r for r in run.read_metrics() if r["iteration"] == session.iteration])
     while session.iteration < config.iterations:
         chunk = _next_event(config, session.iteration) - session.iteration
         session.model.learn(total_timesteps=chunk * spi, reset_num_timesteps=False, callback=monitor, progress_bar=False)
@@ -433,6 +444,7 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
                 bar.write(_summary(iteration, spi, final_rows))
         if _due(iteration, config.checkpoint_every) or iteration in config.checkpoint_at or is_last:
             _checkpoint(session)
+            _keep_best(session, [r for r in final_rows if r["iteration"] == iteration])
     if bar is not None:
         bar.close()
     session.env.close()
