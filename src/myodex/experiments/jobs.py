@@ -308,9 +308,7 @@ def relative_to_root(path: str, run_dir: str | Path) -> str:
 
 
 def _train(config: TrainConfig, run_dir: Path, progress: bool) -> JobOutcome:
-    from myodex.rl import train
-
-    from myodex.rl.run_dir import RunDirectory
+    from myodex.rl import RunDirectory, train
 
     result = train(config, run_dir, progress=progress)
     best = RunDirectory(result.run_dir).best()

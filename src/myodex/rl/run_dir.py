@@ -33,6 +33,7 @@ REQUIRED_COLUMNS = (
 LIFT_COLUMNS = ("max_lift", "steps_off_table", "lifted_success")  # empty in rows of older runs
 METRIC_COLUMNS = REQUIRED_COLUMNS + LIFT_COLUMNS
 _CHECKPOINT_NAME = re.compile(r"iter_(\d+)\.zip$")
+_POINTER_TYPES = {"iteration": int, "file": str, "success": float}  # the keys of latest.json and best.json
 
 
 class ConfigMismatchError(ValueError):
@@ -91,18 +92,27 @@ class RunDirectory:
                 found[int(match.group(1))] = path
         return dict(sorted(found.items()))
 
-    def latest_checkpoint(self) -> Path | None:
-        if not self.latest_path.exists():
+    def _read_pointer(self, pointer_path: Path, keys: tuple[str, ...], fix: str) -> dict[str, Any] | None:
+        """A checkpoint pointer (latest.json, best.json) reduced to ``keys``, typed, or None if absent."""
+        if not pointer_path.exists():
             return None
         try:
-            pointer = json.loads(self.latest_path.read_text())
-            path = self.checkpoint_dir / pointer["file"]
-        except (json.JSONDecodeError, KeyError, TypeError) as error:
-            raise CheckpointError(f"{self.latest_path}: unreadable pointer ({error}); delete it to resume "
-                                  "from the newest iter_<N>.zip") from None
+            pointer = json.loads(pointer_path.read_text())
+            return {key: _POINTER_TYPES[key](pointer[key]) for key in keys}
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as error:
+            raise CheckpointError(f"{pointer_path}: unreadable pointer ({error}); {fix}") from None
+
+    def _pointed_checkpoint(self, pointer_path: Path, pointer: dict[str, Any] | None) -> Path | None:
+        if pointer is None:
+            return None
+        path = self.checkpoint_dir / pointer["file"]
         if not path.exists():
-            raise CheckpointError(f"{self.latest_path} points to {path}, which does not exist")
+            raise CheckpointError(f"{pointer_path} points to {path}, which does not exist")
         return path
+
+    def latest_checkpoint(self) -> Path | None:
+        pointer = self._read_pointer(self.latest_path, ("file",), "delete it to resume from the newest iter_<N>.zip")
+        return self._pointed_checkpoint(self.latest_path, pointer)
 
     def mark_latest(self, iteration: int, keep: int, milestones: Iterable[int]) -> None:
         """Point at ``iter_<iteration>.zip`` and prune periodic checkpoints beyond the newest ``keep``
@@ -115,25 +125,12 @@ class RunDirectory:
             self.checkpoint_path(it).unlink(missing_ok=True)
 
     def best(self) -> dict[str, Any] | None:
-        """The best evaluated checkpoint's pointer (``best.json``), or None before the first."""
-        if not self.best_path.exists():
-            return None
-        try:
-            pointer = json.loads(self.best_path.read_text())
-            return {"iteration": int(pointer["iteration"]), "file": str(pointer["file"]),
-                    "success": float(pointer["success"])}
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as error:
-            raise CheckpointError(f"{self.best_path}: unreadable pointer ({error}); delete it (the next better "
-                                  "evaluation writes it again)") from None
+        """The best evaluated checkpoint's pointer (``best.json``: iteration, file, success), or None before the first."""
+        return self._read_pointer(self.best_path, ("iteration", "file", "success"),
+                                  "delete it (the next better evaluation writes it again)")
 
     def best_checkpoint(self) -> Path | None:
-        best = self.best()
-        if best is None:
-            return None
-        path = self.checkpoint_dir / best["file"]
-        if not path.exists():
-            raise CheckpointError(f"{self.best_path} points to {path}, which does not exist")
-        return path
+        return self._pointed_checkpoint(self.best_path, self.best())
 
     def mark_best(self, iteration: int, success: float) -> bool:
         """Point ``best.json`` at ``iter_<iteration>.zip`` if its evaluation beats the best so far (ties keep
@@ -197,10 +194,11 @@ def resolve_checkpoint(path: str | Path) -> Path:
         return shipped_path(str(path))
     path = Path(path)
     if path.name == "best" and not path.exists() and (path.parent / "config.json").exists():
-        best = RunDirectory(path.parent).best_checkpoint()
+        run = RunDirectory(path.parent)
+        best = run.best_checkpoint()
         if best is None:
-            raise CheckpointError(f"{path.parent}: no best checkpoint yet (no {RunDirectory(path.parent).best_path}: "
-                                  "it is written at the first checkpoint of an evaluated iteration)")
+            raise CheckpointError(f"{run.path}: no best checkpoint yet (no {run.best_path}: it is written at the "
+                                  "first checkpoint of an evaluated iteration)")
         return best
     if path.is_dir():
         run = RunDirectory(path.parent if path.name == "checkpoints" else path)
