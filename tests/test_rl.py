@@ -619,6 +619,44 @@ def test_exploration_decay_waits_for_stochastic_success(tmp_path):
     assert -1.7 < log_std.detach().numpy().min() and log_std.detach().numpy().max() < -1.59
 
 
+def test_exploration_decay_can_wait_for_the_noisy_policy_to_carry_the_object(tmp_path):
+    from myodex.rl.config import log_std_decay_start
+    from myodex.rl.policy import TrainedPolicy
+    from myodex.rl.training import _stochastic_measures
+
+    ppo = PPOConfig(samples_per_iteration=64, batch_size=32, n_epochs=2, ent_coef=1.0,
+                    final_log_std=-3.0, log_std_decay_samples=64, log_std_decay_carry=0.5)
+    config = _tiny(tasks="mouse-lift,duck-lift", ppo=ppo, schedule_samples="run")
+    nan = float("nan")
+
+    def row(samples, task, steps_off, mode="stochastic", success=0.1):
+        return dict(samples=samples, task=task, mode=mode, steps_off_table=steps_off, success=success)
+
+    # given counts of lifted reference frames; a task whose reference never lifts counts as carried
+    lifted = {"mouse-lift": 40, "duck-lift": 36, "flat": 0}
+    rows = [row(0, "mouse-lift", nan), row(0, "duck-lift", 30.0),  # an older row without lift metrics: not carried
+            row(64, "mouse-lift", 10.0), row(64, "duck-lift", 99.0), row(64, "duck-lift", 99.0, mode="deterministic"),
+            row(128, "mouse-lift", 20.0), row(128, "flat", 0.0)]
+    measures = _stochastic_measures(rows, config, lifted)
+    assert measures == [(0, pytest.approx(15 / 36)), (64, pytest.approx(0.625)), (128, pytest.approx(0.75))]
+    assert log_std_decay_start(ppo, measures) == 64  # the first evaluation at or above 0.5
+    by_success = dataclasses.replace(config, ppo=dataclasses.replace(ppo, log_std_decay_carry=None,
+                                                                     log_std_decay_success=0.5))
+    assert [m for _, m in _stochastic_measures(rows, by_success, lifted)] == pytest.approx([0.1, 0.1, 0.1])
+    with pytest.raises(ValueError, match="not both"):
+        dataclasses.replace(ppo, log_std_decay_success=0.5)
+    with pytest.raises(ValueError, match=r"in \(0, 1\]"):
+        dataclasses.replace(ppo, log_std_decay_carry=1.5)
+    with pytest.raises(ValueError, match="log_std_decay_carry needs final_log_std"):
+        PPOConfig(log_std_decay_carry=0.5)
+    with pytest.raises(ValueError, match="log_std_decay_carry is checked .* --eval-every > 0"):
+        _tiny(eval_every=0, ppo=ppo)
+    # in training: the untrained policy does not carry the mouse, so the cap stays at log_std_init
+    train(_tiny(ppo=ppo, tasks="mouse-lift", iterations=2, eval_every=1, checkpoint_every=2), tmp_path, progress=False)
+    log_std = TrainedPolicy.load(tmp_path / "checkpoints" / "iter_2.zip").model.policy.log_std.detach().numpy()
+    assert -1.7 < log_std.min() and log_std.max() < -1.59
+
+
 def test_inference_normalisation_equals_what_training_fed_the_policy():
     from myodex.rl.training import make_training_env, observation_stats
 

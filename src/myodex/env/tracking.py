@@ -638,6 +638,10 @@ class TrackingBatch:
                     competence = self._stats["success_steps"][i] / self.horizon[i] / self.config.solved_success
                 self.curriculum.record(self.task_index[i], level, min(float(competence), 1.0))
 
+    def lifted_frames(self) -> dict[str, int]:
+        """Per task, the scored reference frames on which the object is lifted (``lifted_success``'s count)."""
+        return {task.name: int(frames) for task, frames in zip(self.env_tasks, self._lifted_frames)}
+
     def grasp_frontier(self) -> dict[str, float]:
         """Per task, the fraction of the way to the grasp of the curriculum's frontier level."""
         levels = grasp_start_levels(self.config.grasp_levels)

@@ -43,11 +43,15 @@ class PPOConfig:
     # samples, then by a line down to final_log_std over log_std_decay_samples more (then constant).
     # None: the std is learned freely (paper). With log_std_decay_success, the decay waits (from
     # log_std_decay_start on) for the first evaluation whose stochastic mean S reaches that value: the
-    # noise shrinks only once the noisy policy has found the behaviour (docs/learning.md).
+    # noise shrinks only once the noisy policy has found the behaviour (docs/learning.md). With
+    # log_std_decay_carry it waits for the noisy policy to carry the object: off the table on at least that
+    # fraction of the reference's lifted frames (mean over the tasks, each capped at 1), the lift that
+    # single-task runs found 0.1-1.1M samples before they tracked.
     final_log_std: float | None = None
     log_std_decay_start: int = 0
     log_std_decay_samples: int = 1_000_000
     log_std_decay_success: float | None = None
+    log_std_decay_carry: float | None = None
     # Generalised state-dependent exploration (gSDE, Raffin et al. 2022; SB3 ``use_sde``): the noise is a
     # linear map of the policy's last hidden features whose weights are redrawn every sde_sample_freq
     # steps (-1: once per rollout), so it is correlated across muscles and held over time, as a sustained
@@ -71,8 +75,14 @@ class PPOConfig:
                              "the schedule only shrinks exploration")
         if self.log_std_decay_samples < 1 or self.log_std_decay_start < 0:
             raise ValueError("log_std_decay_samples must be >= 1 and log_std_decay_start >= 0")
-        if self.log_std_decay_success is not None and self.final_log_std is None:
-            raise ValueError("log_std_decay_success needs final_log_std (the std the decay ends at)")
+        if self.decay_trigger is not None and self.final_log_std is None:
+            raise ValueError(f"log_std_decay_{self.decay_trigger[0]} needs final_log_std (the std the decay ends at)")
+        if self.log_std_decay_success is not None and self.log_std_decay_carry is not None:
+            raise ValueError("the exploration decay waits for one trigger: log_std_decay_success or "
+                             "log_std_decay_carry, not both")
+        if self.log_std_decay_carry is not None and not 0 < self.log_std_decay_carry <= 1:
+            raise ValueError(f"log_std_decay_carry is a fraction of the reference's lifted frames in (0, 1], "
+                             f"got {self.log_std_decay_carry}")
         if self.arm_log_std_init is not None and not np.isfinite(self.arm_log_std_init):
             raise ValueError(f"arm_log_std_init must be a finite log std, got {self.arm_log_std_init}")
         if self.use_sde and self.final_log_std is not None:
@@ -90,6 +100,16 @@ class PPOConfig:
             raise ValueError(
                 f"samples_per_iteration={self.samples_per_iteration} is not a multiple of batch_size={self.batch_size}"
             )
+
+
+    @property
+    def decay_trigger(self) -> tuple[str, float] | None:
+        """What the exploration decay waits for: ("success" | "carry", threshold), None: a fixed start."""
+        if self.log_std_decay_success is not None:
+            return "success", self.log_std_decay_success
+        if self.log_std_decay_carry is not None:
+            return "carry", self.log_std_decay_carry
+        return None
 
 
 ACTIVATIONS = ("tanh", "relu", "elu")
@@ -131,12 +151,13 @@ class OffPolicyConfig:
 
 def log_std_decay_start(ppo: PPOConfig, evaluations: Iterable[tuple[int, float]] = ()) -> int | None:
     """The sample count at which the exploration decay starts: ``ppo.log_std_decay_start``, or with a
-    success trigger the first of ``evaluations`` ((samples, stochastic mean S) in order) at or after it
-    that reaches ``ppo.log_std_decay_success`` (None: not reached yet)."""
-    if ppo.log_std_decay_success is None:
+    trigger (``ppo.decay_trigger``) the first of ``evaluations`` ((samples, the trigger's measure of the
+    stochastic policy) in order) at or after it that reaches the threshold (None: not reached yet)."""
+    if ppo.decay_trigger is None:
         return ppo.log_std_decay_start
-    return next((samples for samples, success in evaluations
-                 if samples >= ppo.log_std_decay_start and success >= ppo.log_std_decay_success), None)
+    threshold = ppo.decay_trigger[1]
+    return next((samples for samples, measure in evaluations
+                 if samples >= ppo.log_std_decay_start and measure >= threshold), None)
 
 
 def log_std_ceiling(ppo: PPOConfig, samples: int, decay_start: int | None) -> float | None:
@@ -209,8 +230,9 @@ class TrainConfig:
         if self.clones_plans and (self.algorithm != "ppo" or self.init_from):
             raise ValueError("demonstrations warm-start a new PPO policy: not with an off-policy algorithm "
                              f"({self.algorithm}) or a prior (init_from)")
-        if self.ppo.log_std_decay_success is not None and self.eval_every == 0:
-            raise ValueError("ppo.log_std_decay_success is checked at the periodic evaluations: set --eval-every > 0")
+        if self.ppo.decay_trigger is not None and self.eval_every == 0:
+            raise ValueError(f"ppo.log_std_decay_{self.ppo.decay_trigger[0]} is checked at the periodic evaluations: "
+                             "set --eval-every > 0")
 
     @property
     def clones_plans(self) -> bool:

@@ -91,6 +91,11 @@ _LIGHT_COARSE = _LIGHT + ("coarse_tracking_scale=1.0",)
 _REACH = _LIGHT_COARSE + ("arm_action_scale=1.0",)
 _REACH_PPO = _HARDER_UPDATES + ("arm_log_std_init=-3.0",)
 _REACH_PPO_ANNEALED = _REACH_PPO + ("final_log_std=-3.0", "log_std_decay_start=1000000")
+# The same decay, started when the noisy policy carries the object (off the table on half the reference's lifted
+# frames at an evaluation) instead of at 1M samples: the default's single-task runs carried at 0.12-1.06M samples and
+# solved only with the decay that followed (docs/learning.md, "Twenty-second session"); on several tasks the start
+# is then the slowest task's carry, not a count guessed per task.
+_REACH_PPO_ON_CARRY = _REACH_PPO + ("final_log_std=-3.0", "log_std_decay_carry=0.5")
 # A grip to aim for: the demonstrated hand (clipped into the joint ranges) is 2.3-3.2 rad from the pre-grasp
 # on stamp-stamp1, cup-drink1 and hammer-use1, where the squared hand-pose term pays nothing; exp(-|dq|)
 # pays 0.04-0.10 there and 1 in the grasp (docs/learning.md, "Sixth session").
@@ -227,6 +232,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("shaped-grasp-arm-annealed", "'shaped-grasp-arm' with the exploration std annealed from 0.2 to 0.05 "
                                         "between 1M and 2M samples, once the object is lifted at full weight",
            env=_GRASP_ARM, ppo=_REACH_PPO_ANNEALED),
+    Recipe("shaped-grasp-arm-on-carry", "'shaped-grasp-arm-annealed' with the decay started once the noisy policy "
+                                        "carries the object (off the table on half the reference's lifted frames)",
+           env=_GRASP_ARM, ppo=_REACH_PPO_ON_CARRY),
     Recipe("shaped-grasp-arm-led", "'shaped-grasp-arm-annealed' with action 0's arm path led by the shoulder servos' "
                                    "lag (velocity feed-forward), so that the arm at action 0 keeps up with fast motions",
            env=_GRASP_ARM_LED, ppo=_REACH_PPO_ANNEALED),

@@ -307,25 +307,36 @@ def _resume_or_build(config: TrainConfig, run: RunDirectory) -> _Session:
     return session
 
 
-def _stochastic_success(rows: list[dict[str, Any]], config: TrainConfig) -> list[tuple[int, float]]:
-    """(schedule position, mean stochastic S over the tasks) of each evaluation in ``rows``, in order."""
+def _stochastic_measures(rows: list[dict[str, Any]], config: TrainConfig,
+                         lifted_frames: dict[str, int]) -> list[tuple[int, float]]:
+    """(schedule position, the decay trigger's measure of the stochastic policy) of each evaluation in
+    ``rows``, in order: mean S over the tasks, or the carry, each task's steps off the table over its
+    reference's lifted frames (capped at 1; a reference that never lifts counts as carried, a row of a run
+    older than the lift metrics as not carried)."""
+    def carried(row: dict[str, Any]) -> float:
+        lifted = lifted_frames.get(row["task"], 0)
+        return min(1.0, np.nan_to_num(row["steps_off_table"]) / lifted) if lifted else 1.0
+
+    by_carry = config.ppo.decay_trigger is not None and config.ppo.decay_trigger[0] == "carry"
     by_samples: dict[int, list[float]] = defaultdict(list)
     for row in rows:
         if row["mode"] == "stochastic":
-            by_samples[int(row["samples"])].append(float(row["success"]))
-    return [(config.schedule_position(samples), float(np.mean(s))) for samples, s in sorted(by_samples.items())]
+            by_samples[int(row["samples"])].append(carried(row) if by_carry else row["success"])
+    return [(config.schedule_position(samples), float(np.mean(m))) for samples, m in sorted(by_samples.items())]
 
 
-def _decay_start(config: TrainConfig, run: RunDirectory, found: int | None, bar) -> int | None:
+def _decay_start(config: TrainConfig, run: RunDirectory, found: int | None, bar,
+                 lifted_frames: dict[str, int]) -> int | None:
     """Where the exploration decay starts: once found it stays; until then it is looked for in the
     run's evaluations (so a resumed run finds the same sample)."""
     if found is not None:
         return found
-    start = log_std_decay_start(config.ppo, _stochastic_success(run.read_metrics(), config))
-    if start is not None and config.ppo.log_std_decay_success is not None and bar is not None:
+    start = log_std_decay_start(config.ppo, _stochastic_measures(run.read_metrics(), config, lifted_frames))
+    trigger = config.ppo.decay_trigger
+    if start is not None and trigger is not None and bar is not None:
         unit = " per task" if config.schedule_samples == "task" and config.task_count > 1 else ""
-        bar.write(f"exploration decay starts at {start:,} samples{unit} (stochastic S reached "
-                  f"{config.ppo.log_std_decay_success})")
+        reached = {"success": "stochastic S", "carry": "the stochastic policy's carry"}[trigger[0]]
+        bar.write(f"exploration decay starts at {start:,} samples{unit} ({reached} reached {trigger[1]})")
     return start
 
 
@@ -427,7 +438,8 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
         final_rows = _evaluate(session, tasks)
         if bar is not None:
             bar.write(_summary(session.iteration, spi, final_rows))
-    monitor.decay_start = _decay_start(config, run, None, bar)
+    lifted_frames = session.env.venv.batch.lifted_frames()
+    monitor.decay_start = _decay_start(config, run, None, bar, lifted_frames)
     if session.resumed:  # a kill between the checkpoint and best.json
         _keep_best(session, [r for r in run.read_metrics() if r["iteration"] == session.iteration])
     while session.iteration < config.iterations:
@@ -439,7 +451,7 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
         if _due(iteration, config.eval_every) or is_last:
             final_rows = _evaluate(session, tasks)
             monitor.eval_success = float(np.mean([r["success"] for r in final_rows if r["mode"] == "deterministic"]))
-            monitor.decay_start = _decay_start(config, run, monitor.decay_start, bar)
+            monitor.decay_start = _decay_start(config, run, monitor.decay_start, bar, lifted_frames)
             if bar is not None:
                 bar.write(_summary(iteration, spi, final_rows))
         if _due(iteration, config.checkpoint_every) or iteration in config.checkpoint_at or is_last:
