@@ -25,11 +25,11 @@ from scipy.optimize import least_squares
 from myodex import rotations
 from myodex.bench import write_record
 from myodex.env import EnvConfig, TrackingBatch
+from myodex.env.kinematics import ORIENTATION_LENGTH  # position first, as the success metric
 from myodex.env.observation import NUM_ARM
 from myodex.tasks import resolve_tasks
 from myodex.tasks.registry import CONTROL_DT
 
-ORIENTATION_WEIGHT = 0.01  # m per rad: position first, as the success metric
 
 
 def reachable_errors(batch: TrackingBatch, task, scale: float) -> np.ndarray:
@@ -65,7 +65,7 @@ def reachable_errors(batch: TrackingBatch, task, scale: float) -> np.ndarray:
             pos, rot = wrist_pose(np.concatenate([arm, hand[NUM_ARM:]]))
             relative = (rot @ grasp_rot).T @ target_rot
             angle = np.arccos(np.clip((np.trace(relative) - 1) / 2, -1.0, 1.0))
-            return np.append(pos + rot @ grasp_pos - target_pos, ORIENTATION_WEIGHT * angle)
+            return np.append(pos + rot @ grasp_pos - target_pos, ORIENTATION_LENGTH * angle)
 
         fit = least_squares(residual, np.clip(hand[:NUM_ARM], low, high), bounds=(low, high + 1e-12))
         errors.append(np.linalg.norm(fit.fun[:3]))
@@ -92,7 +92,7 @@ def main() -> None:
         rows.append(row)
         print(f"{task.name:20s}" + "".join(f" | {r['success_bound']:13.2f} {100 * r['worst_position_error_m']:5.1f}cm"
                                            for r in row["scales"].values()), flush=True)
-    write_record(args.out, {"orientation_weight_m_per_rad": ORIENTATION_WEIGHT,
+    write_record(args.out, {"orientation_weight_m_per_rad": ORIENTATION_LENGTH,
                             "success_distance_m": config.success_distance, "rows": rows})
 
 

@@ -802,6 +802,42 @@ def test_grasp_arm_action_reaches_the_synthesised_grasp_arm_while_the_object_res
         EnvConfig(arm_action="grasp", reference_init=0.5)
 
 
+def test_the_in_range_arm_path_keeps_the_arm_in_its_joint_ranges_and_the_held_object_on_its_path():
+    """arm_path="in-range": where the rigid carry of the synthesised grasp leaves the arm's joint ranges (mug-drink3:
+    a slide 13 cm past its limit), those poses are solved within the ranges, so the object held rigidly by the arm at
+    its targets stays within 1 cm of the reference on every carried frame; the poses the rigid carry keeps in range
+    are unchanged."""
+    from myodex.env.kinematics import RANGE_MARGIN, ArmFrame
+    from myodex.env.muscle_hold import last_resting_frame
+
+    task = get_task("mug-drink3")
+    rigid, in_range = (TrackingBatch([task], EnvConfig(arm_action="grasp", arm_path=p, num_threads=1), seed=0)
+                       for p in ("rigid", "in-range"))
+    model = rigid.backend.models[0]
+    low, high = model.jnt_range[model.actuator_trnid[:6, 0]].T
+    outside = (rigid._arm_base[0] < low) | (rigid._arm_base[0] > high)
+    assert outside.any(axis=1).sum() > 20
+    assert (in_range._arm_base[0] >= low).all() and (in_range._arm_base[0] <= high).all()
+    kept = ~((rigid._arm_base[0] < low + RANGE_MARGIN) | (rigid._arm_base[0] > high - RANGE_MARGIN)).any(axis=1)
+    np.testing.assert_allclose(in_range._arm_base[0, kept], rigid._arm_base[0, kept], atol=1e-12)
+
+    rest = last_resting_frame(task)
+    steps = np.arange(rest, task.horizon + 1)
+    pos, quat = rigid._target_pos[0] + rigid._object_rest, rigid._target_quat[0]
+
+    def held_error(batch):
+        path = np.clip(batch._arm_base[0], low, high)  # where the servos can put the arm
+        carried = ArmFrame.of(model, model.actuator_trnid[0, 0]).holding(path[rest], pos[rest], quat[rest])
+        return np.linalg.norm(carried(path[steps])[0] - pos[steps], axis=1)
+
+    assert np.mean(held_error(rigid) < 0.01) < 0.7  # measured 0.52, 16.8 cm at worst (benchmarks/arm_path_range.py)
+    assert held_error(in_range).max() < 0.01
+    with pytest.raises(ValueError, match="arm_path shapes the arm_action carry"):
+        EnvConfig(arm_path="in-range")
+    with pytest.raises(ValueError, match="arm_path must be"):
+        EnvConfig(arm_action="grasp", arm_path="clipped")
+
+
 def test_the_object_in_hand_turns_with_the_object_not_with_the_arm():
     """object_in_hand: the object's orientation in the wrist body's frame. Turning the arm and the object by the
     same angle about the same axis leaves it; turning either one alone, or the wrist, turns it by that angle."""

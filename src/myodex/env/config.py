@@ -94,6 +94,11 @@ class EnvConfig:
     # state). At action 0 the MyoHand's critically damped servos (tau 0.12-0.13 s, 6 policy steps) trail the mug's
     # path by up to 0.77 rad without it, 0.09 rad with it (benchmarks/arm_servo_lag.py).
     arm_feedforward: Literal["none", "velocity"] = "none"
+    # "rigid": the "object"/"grasp" carry as solved for the hand's pose, clipped to the servos' ranges only (which
+    # exceed the arm's joint ranges), so where the reference takes the grasped object out of the arm's reach the
+    # arm stops at a joint limit; "in-range": those poses are solved within the joint ranges instead, the object's
+    # position first (kinematics.carry_within_range), and the targets stay inside the joint ranges.
+    arm_path: Literal["rigid", "in-range"] = "rigid"
     # A plan file (myodex plan) or a directory of them, one per task: action 0 plays the plan's action at each
     # step (its last past its end) and the policy's action is a residual on it, clipped to [-1, 1], so a policy at
     # mean 0 scores what the plan scores from t = 0 (a behaviour-cloned plan does not: its small errors compound
@@ -175,6 +180,11 @@ class EnvConfig:
             raise ValueError(f"arm_action must be 'pregrasp', 'object' or 'grasp', got {self.arm_action!r}")
         if self.arm_feedforward not in ("none", "velocity"):
             raise ValueError(f"arm_feedforward must be 'none' or 'velocity', got {self.arm_feedforward!r}")
+        if self.arm_path not in ("rigid", "in-range"):
+            raise ValueError(f"arm_path must be 'rigid' or 'in-range', got {self.arm_path!r}")
+        if self.arm_path != "rigid" and self.arm_action == "pregrasp":
+            raise ValueError("arm_path shapes the arm_action carry, and arm_action='pregrasp' holds the arm still: "
+                             "set arm_action to 'object' or 'grasp', or arm_path to 'rigid'")
         if self.arm_feedforward != "none" and self.arm_action == "pregrasp":
             raise ValueError("arm_feedforward leads the arm_action path, and arm_action='pregrasp' holds the arm "
                              "still: set arm_action to 'object' or 'grasp', or arm_feedforward to 'none'")

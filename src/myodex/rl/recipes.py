@@ -148,6 +148,11 @@ _GRASP_ARM = _GRASP_POSE + ("arm_action=grasp", "reference_init=0.0", "grasp_syn
 # And that path led by the shoulder servos' lag (tau = 0.12-0.13 s): at action 0 the arm then trails it 6-8x less
 # (benchmarks/arm_servo_lag.py), where the policy had to learn the lead; mug-drink3 lost its fast lowering to it.
 _GRASP_ARM_LED = _GRASP_ARM + ("arm_feedforward=velocity",)
+# That carry kept inside the arm's joint ranges: solved for the hand's pose alone, it leaves them on every myodex14
+# task, and with the arm at the targets it can reach the held object stays within 1 cm on 6-83% of the carried
+# frames (stamp-stamp1 8%, mug-drink3 52%); solved within the ranges, position first, on all of them
+# (benchmarks/arm_path_range.py).
+_GRASP_ARM_IN_RANGE = _GRASP_ARM + ("arm_path=in-range",)
 
 # The Adroit (position servos, no muscles, no demonstrated Adroit joints): the levers that need neither, on
 # shaped-harder's PPO updates: lifted-phase and broad tracking, no effort term, the lift curriculum, the grip
@@ -238,6 +243,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("shaped-grasp-arm-led", "'shaped-grasp-arm-annealed' with action 0's arm path led by the shoulder servos' "
                                    "lag (velocity feed-forward), so that the arm at action 0 keeps up with fast motions",
            env=_GRASP_ARM_LED, ppo=_REACH_PPO_ANNEALED),
+    Recipe("shaped-grasp-arm-in-range", "'shaped-grasp-arm-annealed' with action 0's arm carry solved inside the arm's "
+                                        "joint ranges, the held object's position first, where the rigid carry "
+                                        "leaves them", env=_GRASP_ARM_IN_RANGE, ppo=_REACH_PPO_ANNEALED),
     Recipe("adroit-shaped", "the Adroit with the levers that need no muscles or demonstrated joints: lifted-phase and "
                             "broad tracking, no effort, the lift curriculum, the grip term, restarts where it held "
                             "the object; shaped-harder's PPO updates", env=_ADROIT, ppo=_HARDER_UPDATES),
