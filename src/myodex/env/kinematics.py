@@ -92,13 +92,13 @@ class BodyKinematics:
 
 
 def object_following_arm(model: mujoco.MjModel, arm_joint: int, arm_qpos: np.ndarray, object_pos: np.ndarray,
-                         object_quat: np.ndarray, within_range: bool = False) -> np.ndarray:
+                         object_quat: np.ndarray, bounds: np.ndarray | None = None) -> np.ndarray:
     """Arm joint values (T, 6) that carry the hand rigidly with an object moving through world poses
     ``object_pos`` (T, 3) / ``object_quat`` (T, 4), starting from ``arm_qpos`` (6,) at pose 0.
 
     The wanted arm frame is the object's motion since pose 0 applied to the start frame, solved for the
-    slides and the intrinsic xyz angles (``ArmFrame``). That solution ignores the joint ranges;
-    ``within_range`` replaces each pose it leaves them on (``carry_within_range``).
+    slides and the intrinsic xyz angles (``ArmFrame``). That solution ignores the joint ranges; given
+    ``bounds`` (6, 2) on the joint values, each pose outside them is solved within them (``carry_within_range``).
     """
     frame = ArmFrame.of(model, arm_joint)
     start_pos, start_quat = frame.pose(arm_qpos)
@@ -106,9 +106,8 @@ def object_following_arm(model: mujoco.MjModel, arm_joint: int, arm_qpos: np.nda
     pos = object_pos + np.einsum("tij,j->ti", rotations.to_matrix(motion), start_pos - object_pos[0])
     quat = rotations.multiply(motion, np.broadcast_to(start_quat, motion.shape))
     arm = frame.joints(pos, quat)
-    if within_range:
-        arm = carry_within_range(frame, arm_qpos, object_pos, object_quat, arm,
-                                 model.jnt_range[arm_joint:arm_joint + 6])
+    if bounds is not None:
+        arm = carry_within_range(frame, arm_qpos, object_pos, object_quat, arm, bounds)
     return arm
 
 
@@ -167,14 +166,14 @@ class ArmFrame:
 
 
 def carry_within_range(frame: ArmFrame, arm_qpos: np.ndarray, object_pos: np.ndarray, object_quat: np.ndarray,
-                       arm: np.ndarray, joint_range: np.ndarray) -> np.ndarray:
-    """``arm`` (T, 6), the exact rigid carry, with every pose outside ``joint_range`` (6, 2) replaced by the
+                       arm: np.ndarray, bounds: np.ndarray) -> np.ndarray:
+    """``arm`` (T, 6), the exact rigid carry, with every pose outside ``bounds`` (6, 2) replaced by the
     in-range joint values whose rigidly held object lands nearest its wanted pose: position error plus
     ``ORIENTATION_LENGTH`` times the rotation vector of the orientation error, least squares, each pose
     started from the one before. With the synthesised grasp the MyoDM references leave the MyoHand's arm
     ranges on every task (up to 0.44 m on a slide); clipped there, the arm stops at a limit and the object
     leaves its path (benchmarks/arm_path_range.py)."""
-    low, high = joint_range[:, 0] + RANGE_MARGIN, joint_range[:, 1] - RANGE_MARGIN
+    low, high = bounds[:, 0] + RANGE_MARGIN, bounds[:, 1] - RANGE_MARGIN
     carried = frame.holding(arm_qpos, object_pos[0], object_quat[0])
 
     def residual(q: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:

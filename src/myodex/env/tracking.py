@@ -181,7 +181,10 @@ class TrackingBatch:
         arm_joints = model.actuator_trnid[:NUM_ARM, 0]
         self._arm_half_range = (model.jnt_range[arm_joints, 1] - model.jnt_range[arm_joints, 0]) / 2
         self._arm_ctrl_range = model.actuator_ctrlrange[:NUM_ARM].copy()
-        self._arm_joint_range = model.jnt_range[arm_joints].copy()
+        # What a shoulder target can reach: the servo's control range within the joint's range (the MyoHand's control
+        # ranges are the wider, e.g. ARTx [-0.75, 0.5] m on a [-0.25, 0.25] m slide).
+        self._arm_reach = np.stack([np.maximum(self._arm_ctrl_range[:, 0], model.jnt_range[arm_joints, 0]),
+                                    np.minimum(self._arm_ctrl_range[:, 1], model.jnt_range[arm_joints, 1])], axis=1)
         # Seconds a shoulder servo trails a ramp by: its force kp (u - q) - kv dq balances the joint damping's d dq.
         arm_dofs = model.jnt_dofadr[arm_joints]
         self._arm_servo_lag = (model.dof_damping[arm_dofs] - model.actuator_biasprm[:NUM_ARM, 2]) / model.actuator_gainprm[:NUM_ARM, 0]
@@ -257,10 +260,8 @@ class TrackingBatch:
                             for task, start, p, q in zip(self.unique_tasks, init_qpos, self._target_pos, self._target_quat)])
             if self.config.arm_feedforward == "velocity":
                 arm = arm + self._arm_servo_lag * np.gradient(arm, CONTROL_DT, axis=1)
-            low, high = self._arm_ctrl_range[:, 0], self._arm_ctrl_range[:, 1]
-            if self.config.arm_path == "in-range":
-                low, high = np.maximum(low, self._arm_joint_range[:, 0]), np.minimum(high, self._arm_joint_range[:, 1])
-            self._arm_base = np.clip(arm, low, high)
+            limits = self._arm_reach if self.config.arm_path == "in-range" else self._arm_ctrl_range
+            self._arm_base = np.clip(arm, limits[:, 0], limits[:, 1])
         if self.config.action_plan:  # (tasks, steps, actions) what action 0 plays at each step
             plans = load_plans(self.config.action_plan)
             self._plan_actions = np.array([self._plan_for(plans, task, steps.size) for task in self.unique_tasks])
@@ -291,14 +292,14 @@ class TrackingBatch:
         and carried from there ("grasp"); within the arm's joint ranges with ``arm_path="in-range"``."""
         model = self.backend.models[0]
         root = model.joint(ARM_ROOT_JOINT).id
-        within_range = self.config.arm_path == "in-range"
+        bounds = self._arm_reach if self.config.arm_path == "in-range" else None
         if self.config.arm_action == "object":
-            return object_following_arm(model, root, pregrasp_arm, pos + self._object_rest, quat, within_range)
+            return object_following_arm(model, root, pregrasp_arm, pos + self._object_rest, quat, bounds)
         grasp_arm = synthesised_grasp(task.name, self.config.physics, self.config.pregrasp, self.robot.name,
                                       version=self.config.grasp_synthesis)[0][:NUM_ARM]
         rest = last_resting_frame(task)
         reach = pregrasp_arm + minimum_jerk(np.arange(rest) / rest)[:, None] * (grasp_arm - pregrasp_arm)
-        carry = object_following_arm(model, root, grasp_arm, pos[rest:] + self._object_rest, quat[rest:], within_range)
+        carry = object_following_arm(model, root, grasp_arm, pos[rest:] + self._object_rest, quat[rest:], bounds)
         return np.concatenate([reach, carry])
 
     # ------------------------------------------------------------------ state
