@@ -5,8 +5,9 @@ reference object motion. Solved for the hand's pose alone ("rigid"), those targe
 ranges (the servos' control ranges are wider: ARTx's is [-0.75, 0.5] m on a [-0.25, 0.25] m slide), so the
 arm stops at a limit and the object leaves its path; "in-range" solves those poses within the ranges, the
 object's position first (``kinematics.carry_within_range``). For each task and path this puts the arm at its
-targets clipped into the joint ranges (the best a servo can do), holds the object rigidly as grasped on the
-last resting frame, and reports the steps whose targets leave the ranges, the fraction of carried frames with
+targets clipped into its reach (the servos' control ranges within the joint ranges: the best a servo can do), holds
+the object rigidly as grasped on the last resting frame, and reports the steps whose targets leave that reach or sit
+at its edge (the Adroit's control ranges are the narrower, so its rigid targets are clipped at them), the fraction of carried frames with
 the held object within the success distance (1 cm: an upper bound on S from the carried frames for a policy
 that keeps the grasp rigid and its arm at action 0; the wrist and the residual action can do more), and the
 worst position and mean orientation errors there.
@@ -38,7 +39,7 @@ def path_errors(batch: TrackingBatch, task) -> dict[str, float]:
     """Where the object held rigidly by the arm at its clipped targets lands on the carried frames."""
     model = batch.backend.models[0]
     joints = model.actuator_trnid[:NUM_ARM, 0]
-    low, high = model.jnt_range[joints].T
+    low, high = batch._arm_reach.T  # the servos' control ranges within the joint ranges
     targets = batch._arm_base[0]
     path = np.clip(targets, low, high)
     rest, steps = last_resting_frame(task), np.arange(last_resting_frame(task), task.horizon + 1)
@@ -48,7 +49,8 @@ def path_errors(batch: TrackingBatch, task) -> dict[str, float]:
     held_pos, held_quat = carried(path[steps])
     position = np.linalg.norm(held_pos - pos[steps], axis=1)
     orientation = rotations.angle_between(held_quat, quat[steps])
-    outside = (targets[1:task.horizon + 1] < low - 1e-9) | (targets[1:task.horizon + 1] > high + 1e-9)
+    scored = targets[1:task.horizon + 1]  # at a limit: clipped there (the in-range path keeps a margin inside)
+    outside = (scored <= low + 1e-9) | (scored >= high - 1e-9)
     return {"steps_outside": int(outside.any(axis=1).sum()), "carried_frames": int(len(steps)),
             "within": float(np.mean(position < SUCCESS_DISTANCE)), "worst_cm": float(100 * position.max()),
             "mean_orientation_deg": float(np.degrees(orientation.mean()))}
@@ -63,7 +65,7 @@ def main() -> None:
     base = dataclasses.replace(get_recipe(args.recipe).env_config(), num_threads=1).for_evaluation(0.0)
     if base.arm_action == "pregrasp":
         parser.error(f"recipe {args.recipe!r} holds the arm at the pre-grasp (arm_action='pregrasp'): there is no path")
-    print(f"{'task':20s} | steps" + "".join(f" | {p}: steps outside, carried frames within 1 cm, worst cm, mean deg"
+    print(f"{'task':20s} | steps" + "".join(f" | {p}: steps at/past reach, carried frames within 1 cm, worst cm, mean deg"
                                             for p in PATHS))
     rows = []
     for task in resolve_tasks(args.tasks):

@@ -94,10 +94,10 @@ class EnvConfig:
     # state). At action 0 the MyoHand's critically damped servos (tau 0.12-0.13 s, 6 policy steps) trail the mug's
     # path by up to 0.77 rad without it, 0.09 rad with it (benchmarks/arm_servo_lag.py).
     arm_feedforward: Literal["none", "velocity"] = "none"
-    # "rigid": the "object"/"grasp" carry as solved for the hand's pose, clipped to the servos' ranges only (which
-    # exceed the arm's joint ranges), so where the reference takes the grasped object out of the arm's reach the
-    # arm stops at a joint limit; "in-range": those poses are solved within the joint ranges instead, the object's
-    # position first (kinematics.carry_within_range), and the targets stay inside the joint ranges.
+    # "rigid": the "object"/"grasp" carry as solved for the hand's pose, clipped to the servos' control ranges only
+    # (the MyoHand's exceed its joint ranges), so where the reference takes the grasped object out of the arm's reach
+    # the arm stops at a limit; "in-range": those poses are solved within the arm's reach (each servo's control range
+    # within its joint's range), the object's position first (kinematics.carry_within_range).
     arm_path: Literal["rigid", "in-range"] = "rigid"
     # A plan file (myodex plan) or a directory of them, one per task: action 0 plays the plan's action at each
     # step (its last past its end) and the policy's action is a residual on it, clipped to [-1, 1], so a policy at
