@@ -19,10 +19,9 @@ import dataclasses
 
 import numpy as np
 
-from myodex.bench import write_record
+from myodex.bench import arm_path_config, write_record
 from myodex.env import TrackingBatch
 from myodex.env.observation import NUM_ARM
-from myodex.rl.recipes import get_recipe
 from myodex.tasks import resolve_tasks
 
 FEEDFORWARDS = ("none", "velocity")
@@ -44,9 +43,10 @@ def main() -> None:
     parser.add_argument("--recipe", default="shaped-grasp-arm", help="a recipe with arm_action 'object' or 'grasp'")
     parser.add_argument("--out", default=None, help="write the JSON record here (default: nowhere)")
     args = parser.parse_args()
-    base = dataclasses.replace(get_recipe(args.recipe).env_config(), num_threads=1).for_evaluation(0.0)
-    if base.arm_action == "pregrasp":
-        parser.error(f"recipe {args.recipe!r} holds the arm at the pre-grasp (arm_action='pregrasp'): there is no path")
+    try:
+        base = arm_path_config(args.recipe)
+    except ValueError as error:
+        parser.error(str(error))
     print(f"{'task':16s}" + "".join(f" | {f:>8s}: mean / worst (rad)" for f in FEEDFORWARDS) + " | mean ratio")
     rows = []
     for task in resolve_tasks(args.tasks):

@@ -832,6 +832,13 @@ def test_the_in_range_arm_path_keeps_the_arm_in_its_joint_ranges_and_the_held_ob
 
     assert np.mean(held_error(rigid) < 0.01) < 0.7  # measured 0.52, 16.8 cm at worst (benchmarks/arm_path_range.py)
     assert held_error(in_range).max() < 0.01
+    # solved once per process: a batch is built for every evaluation
+    from myodex.env import kinematics
+
+    solved = len(kinematics._CARRIES)
+    again = TrackingBatch([task], in_range.config, seed=1)
+    assert len(kinematics._CARRIES) == solved
+    np.testing.assert_array_equal(again._arm_base, in_range._arm_base)
     with pytest.raises(ValueError, match="arm_path shapes the arm_action carry"):
         EnvConfig(arm_path="in-range")
     with pytest.raises(ValueError, match="arm_path must be"):

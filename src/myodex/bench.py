@@ -82,6 +82,20 @@ def write_record(out: str | None, record) -> None:
         print(f"wrote {out}")
 
 
+def arm_path_config(recipe: str):
+    """``recipe``'s evaluation EnvConfig on one physics thread, for the benchmarks of action 0's arm path; an
+    error naming the fix if the recipe holds the arm at the pre-grasp (no path)."""
+    import dataclasses
+
+    from myodex.rl.recipes import get_recipe
+
+    config = dataclasses.replace(get_recipe(recipe).env_config(), num_threads=1).for_evaluation(0.0)
+    if config.arm_action == "pregrasp":
+        raise ValueError(f"recipe {recipe!r} holds the arm at the pre-grasp (arm_action='pregrasp'): there is no "
+                         "path; name a recipe with arm_action 'object' or 'grasp'")
+    return config
+
+
 def servo_response(model, joint: str, amplitude: float, ramp: bool, duration: float,
                    control_dt: float) -> tuple[np.ndarray, np.ndarray]:
     """One position servo's step (``ramp=False``) or ramp (``amplitude`` per second) in free space, contacts off,

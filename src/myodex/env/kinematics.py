@@ -9,6 +9,7 @@ checks the result against MuJoCo.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import mujoco
@@ -165,14 +166,29 @@ class ArmFrame:
         return carried
 
 
+# Solved carries by their inputs: a batch is built for every evaluation, and solving myodex14's out-of-range poses
+# takes about 15 s on this machine (one entry per task and configuration a process sees).
+_CARRIES: dict[bytes, np.ndarray] = {}
+
+
 def carry_within_range(frame: ArmFrame, arm_qpos: np.ndarray, object_pos: np.ndarray, object_quat: np.ndarray,
                        arm: np.ndarray, bounds: np.ndarray) -> np.ndarray:
     """``arm`` (T, 6), the exact rigid carry, with every pose outside ``bounds`` (6, 2) replaced by the
     in-range joint values whose rigidly held object lands nearest its wanted pose: position error plus
     ``ORIENTATION_LENGTH`` times the rotation vector of the orientation error, least squares, each pose
     started from the one before. With the synthesised grasp the MyoDM references leave the MyoHand's arm
-    ranges on every task (up to 0.44 m on a slide); clipped there, the arm stops at a limit and the object
-    leaves its path (benchmarks/arm_path_range.py)."""
+    ranges on every myodex14 task; clipped there, the arm stops at a limit and the object leaves its path
+    (benchmarks/arm_path_range.py). ``arm`` is a function of the other inputs, so they alone key the cache."""
+    inputs = (frame.origin, frame.mount, arm_qpos, object_pos, object_quat, bounds)
+    key = hashlib.sha1(b"".join(np.ascontiguousarray(a, dtype=float).tobytes() + bytes(str(np.shape(a)), "ascii")
+                                for a in inputs)).digest()
+    if key not in _CARRIES:
+        _CARRIES[key] = _solve_within_range(frame, arm_qpos, object_pos, object_quat, arm, bounds)
+    return _CARRIES[key].copy()
+
+
+def _solve_within_range(frame: ArmFrame, arm_qpos: np.ndarray, object_pos: np.ndarray, object_quat: np.ndarray,
+                        arm: np.ndarray, bounds: np.ndarray) -> np.ndarray:
     low, high = bounds[:, 0] + RANGE_MARGIN, bounds[:, 1] - RANGE_MARGIN
     carried = frame.holding(arm_qpos, object_pos[0], object_quat[0])
 

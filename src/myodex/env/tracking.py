@@ -289,7 +289,7 @@ class TrackingBatch:
     def _arm_path(self, task: Task, pregrasp_arm: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
         """The shoulder's action-0 targets over the reference steps (``EnvConfig.arm_action``): the pre-grasp arm
         carried with the object ("object"), or first moved to the synthesised grasp's arm over the resting frames
-        and carried from there ("grasp"); within the arm's joint ranges with ``arm_path="in-range"``."""
+        and carried from there ("grasp"); within the arm's reach with ``arm_path="in-range"``."""
         model = self.backend.models[0]
         root = model.joint(ARM_ROOT_JOINT).id
         bounds = self._arm_reach if self.config.arm_path == "in-range" else None
