@@ -268,12 +268,12 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
                                "(benchmarks/exploration_lift.py)", env=_LIGHT, ppo=_SDE),
 )}
 # The default recipe of each robot; a user's --recipe always wins. The MyoHand's is the best of the study
-# (docs/learning.md, "Eighteenth session"): from scratch, one set of settings, seed 0, on the corrected object
-# masses at a 4 ms step it solves duck-lift, stamp-stamp1 and cup-drink1 (det S >= 0.8 at 1.19M / 1.97M / 2.21M
-# samples; duck-lift at 2 ms too), where 'shaped-grasp-arm' (the default before) solved two panel tasks on the shipped
-# masses and no other recipe lifted the stamp or the cup from the pre-grasp. No Adroit recipe lifts yet, so the
-# Adroit keeps the paper's learner.
-DEFAULT_RECIPES = {"myohand": "shaped-grasp-arm-annealed", "adroit": "paper"}
+# (docs/learning.md, "Twenty-fourth session"): from scratch, one set of settings, on the corrected object masses at a
+# 4 ms step it solves stamp-stamp1, mug-drink3 (two seeds) and cup-drink1 (det S >= 0.8 at 1.80M / 1.43M and 1.47M /
+# 2.25M samples), where 'shaped-grasp-arm-annealed' (the default before, the same recipe on the rigid carry) solved
+# stamp-stamp1 at 1.97M, cup-drink1 at 2.21M and the mug with neither seed by 2.5M; on duck-lift the two carries differ
+# by at most 6 mm. No Adroit recipe lifts yet, so the Adroit keeps the paper's learner.
+DEFAULT_RECIPES = {"myohand": "shaped-grasp-arm-in-range", "adroit": "paper"}
 DEFAULT_RECIPE = DEFAULT_RECIPES["myohand"]
 
 
