@@ -9,7 +9,8 @@ over wall time) goes to ``--out`` (default: RUN_ROOT/summary.md); nothing is wri
 unless ``--out`` points there.
 
     python benchmarks/learning.py --recipes paper,shaped --tasks duck-lift,mug-drink3 --seeds 0 \\
-        --samples 300000 --run-root runs/study --workers 2 [--env KEY=VALUE ...] [--name PATTERN] [--summary-only] [--out FILE]
+        --samples 300000 --run-root runs/study --workers 2 [--env KEY=VALUE ...] [--name PATTERN] \\
+        [--stop-at-success 0.8] [--summary-only] [--out FILE]
 
 The seventeenth session's runs on the corrected masses at a 4 ms step, for example:
 
@@ -43,13 +44,15 @@ def run_name(recipe: str, task: str, seed: int, pattern: str = NAME) -> str:
     return pattern.format(recipe=recipe, task=task, seed=seed)
 
 
-def plan(recipes, tasks, seeds, samples: int, eval_every: int, env=(), pattern: str = NAME) -> Plan:
+def plan(recipes, tasks, seeds, samples: int, eval_every: int, env=(), pattern: str = NAME,
+         stop_at_success: float | None = None) -> Plan:
     runs = Plan(spec="learning", scale=1.0, tasks=list(tasks))
     for recipe in recipes:
         for task in tasks:
             for seed in seeds:
                 config = get_recipe(recipe).train_config(task, samples=samples, seed=seed, eval_every=eval_every,
-                                                         checkpoint_every=eval_every, eval_episodes=5, env=env)
+                                                         checkpoint_every=eval_every, eval_episodes=5, env=env,
+                                                         stop_at_success=stop_at_success)
                 runs.add(Run(run_name(recipe, task, seed, pattern), TrainJob(config)))
     return runs
 
@@ -124,6 +127,8 @@ def main() -> None:
     parser.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
                         help="EnvConfig override on top of every recipe (repeatable), as on myodex train")
     parser.add_argument("--name", default=NAME, help=f"run directory pattern (default {NAME!r})")
+    parser.add_argument("--stop-at-success", type=float, metavar="S",
+                        help="end each run at its first evaluation with deterministic S >= S (e.g. 0.8, solved)")
     parser.add_argument("--summary-only", action="store_true")
     parser.add_argument("--out", help="summary Markdown (default: RUN_ROOT/summary.md; curves beside it)")
     args = parser.parse_args()
@@ -132,7 +137,8 @@ def main() -> None:
     seeds = [int(s) for s in args.seeds.split(",")]
     root = Path(args.run_root)
     if not args.summary_only:
-        run_plan(plan(recipes, tasks, seeds, args.samples, args.eval_every, args.env, args.name), root, workers=args.workers)
+        study = plan(recipes, tasks, seeds, args.samples, args.eval_every, args.env, args.name, args.stop_at_success)
+        run_plan(study, root, workers=args.workers)
     rows, lines = summarise(root, recipes, tasks, seeds, args.name)
     out = Path(args.out) if args.out else root / "summary.md"
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -131,6 +131,34 @@ def test_best_checkpoint_is_the_highest_evaluation_and_survives_pruning(tmp_path
         resolve_checkpoint(tmp_path / "fresh" / "best")
 
 
+def test_stop_at_success_ends_at_the_first_evaluation_that_reaches_it_and_stays_stopped(tmp_path):
+    with pytest.raises(ValueError, match="in \\(0, 1\\]"):
+        _tiny(stop_at_success=1.5)
+    with pytest.raises(ValueError, match="--eval-every > 0"):
+        _tiny(stop_at_success=0.5, eval_every=0)
+    # any S > 0 stops it: the held objects rest on their start for part of each reference, so S > 0 at once
+    config = _tiny(tasks="mouse-lift", iterations=6, eval_every=1, checkpoint_every=6, stop_at_success=1e-9)
+    result = train(config, tmp_path, progress=False)
+    run = RunDirectory(tmp_path)
+    scores = _mean_deterministic_success(run)
+    assert result.stopped and result.iteration == 1 and scores[1] > 0
+    assert sorted(scores) == [0, 1] and sorted(run.checkpoints()) == [1]  # checkpointed where it stopped
+    rows = len(run.read_metrics())
+    again = train(config, tmp_path, progress=False)  # the same command: still stopped, nothing re-evaluated
+    assert again.stopped and again.iteration == 1 and len(run.read_metrics()) == rows
+    # the stopping rule may change on resume: without it the run trains on to its budget
+    assert train(dataclasses.replace(config, stop_at_success=None), tmp_path, progress=False).iteration == 6
+
+
+def test_cli_train_stops_at_success(tmp_path, capsys):
+    from myodex.cli import main
+
+    assert main(["train", "--tasks", "mouse-lift", "--iterations", "4", "--stop-at-success", "1e-9", "--num-envs", "4",
+                 "--eval-episodes", "1", "--eval-every", "1", "--ppo", "samples_per_iteration=64", "--ppo",
+                 "batch_size=32", "--run-dir", str(tmp_path / "run"), "--no-progress"]) == 0
+    assert "1 iterations (64 samples, stopped at det S >= 1e-09)" in capsys.readouterr().out
+
+
 def test_resume_continues_without_losing_or_duplicating_rows(tmp_path):
     train(_tiny(iterations=2, checkpoint_every=2), tmp_path, progress=False)
     run = RunDirectory(tmp_path)

@@ -260,7 +260,8 @@ def _run_job(job, args: argparse.Namespace) -> int:
 
 def _run_options(args: argparse.Namespace) -> dict:
     return dict(seed=args.seed, num_envs=args.num_envs, eval_every=args.eval_every, eval_episodes=args.eval_episodes,
-                checkpoint_every=args.checkpoint_every, checkpoint_at=tuple(args.checkpoint_at))
+                checkpoint_every=args.checkpoint_every, checkpoint_at=tuple(args.checkpoint_at),
+                stop_at_success=args.stop_at_success)
 
 
 def _experiment_plan(args: argparse.Namespace):
@@ -588,6 +589,9 @@ def _training_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint-every", type=int, default=defaults["checkpoint_every"],
                         help="iterations between resumable checkpoints")
     parser.add_argument("--checkpoint-at", type=_int_list, default=(), help="iterations whose checkpoints are kept, e.g. 2500,7500,12500")
+    parser.add_argument("--stop-at-success", type=float, metavar="S",
+                        help="end at the first evaluation whose mean deterministic S reaches S (0.8: solved); "
+                             "default: the whole budget")
     parser.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override (repeatable)")
     _robot_option(parser)
     parser.add_argument("--ppo", action="append", default=[], metavar="KEY=VALUE", help="PPOConfig override (repeatable)")

@@ -185,6 +185,9 @@ class TrainConfig:
     checkpoint_every: int = 50  # iterations, for resuming; only the newest `keep_checkpoints` are kept
     keep_checkpoints: int = 2
     checkpoint_at: tuple[int, ...] = ()  # kept forever (e.g. the paper's 2500, 7500, 12500, 37500)
+    # End the run at the first periodic evaluation whose mean deterministic S reaches this (0.8: the paper's
+    # "solved"), checkpointed there; None trains the whole budget. A stopping rule, so it may change on resume.
+    stop_at_success: float | None = None
     init_from: str | None = None  # checkpoint to start from (fine-tuning), relative to the run root; None: from scratch
     reset_log_std: bool = False  # fine-tuning: restart exploration at ppo.log_std_init instead of the prior's
     # Plans (myodex plan, .npz) the new PPO policy is behaviour-cloned to before training, relative to the run root;
@@ -230,6 +233,10 @@ class TrainConfig:
         if self.clones_plans and (self.algorithm != "ppo" or self.init_from):
             raise ValueError("demonstrations warm-start a new PPO policy: not with an off-policy algorithm "
                              f"({self.algorithm}) or a prior (init_from)")
+        if self.stop_at_success is not None and not 0 < self.stop_at_success <= 1:
+            raise ValueError(f"stop_at_success is a deterministic S in (0, 1], got {self.stop_at_success}")
+        if self.stop_at_success is not None and self.eval_every == 0:
+            raise ValueError("stop_at_success is checked at the periodic evaluations: set --eval-every > 0")
         if self.ppo.decay_trigger is not None and self.eval_every == 0:
             raise ValueError(f"ppo.log_std_decay_{self.ppo.decay_trigger[0]} is checked at the periodic evaluations: "
                              "set --eval-every > 0")
@@ -325,9 +332,9 @@ class DistillConfig:
     eval_episodes: int = 5
 
 
-# Keys that may change between a run and its resumption: extending the budget is a resume, and
-# the physics thread count is a property of the machine, not of the results.
-RESUMABLE_KEYS = ("iterations", "myodex_version", "env.num_threads")
+# Keys that may change between a run and its resumption: extending the budget (or its stopping rule) is a
+# resume, and the physics thread count is a property of the machine, not of the results.
+RESUMABLE_KEYS = ("iterations", "stop_at_success", "myodex_version", "env.num_threads")
 
 
 def config_differences(stored: dict[str, Any], current: dict[str, Any]) -> list[str]:

@@ -44,6 +44,7 @@ class TrainResult:
     iteration: int
     wall_time_s: float
     final_metrics: list[dict[str, Any]]
+    stopped: bool = False  # ended before its budget at config.stop_at_success
 
 
 def make_training_env(config: TrainConfig) -> VecNormalize:
@@ -440,9 +441,12 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
             bar.write(_summary(session.iteration, spi, final_rows))
     lifted_frames = session.env.venv.batch.lifted_frames()
     monitor.decay_start = _decay_start(config, run, None, bar, lifted_frames)
-    if session.resumed:  # a kill between the checkpoint and best.json
-        _keep_best(session, [r for r in run.read_metrics() if r["iteration"] == session.iteration])
-    while session.iteration < config.iterations:
+    stopped = False
+    if session.resumed:  # a kill between the checkpoint and best.json; a run that already stopped stays stopped
+        resumed_rows = [r for r in run.read_metrics() if r["iteration"] == session.iteration]
+        _keep_best(session, resumed_rows)
+        stopped = _reached_stop(config, resumed_rows)
+    while not stopped and session.iteration < config.iterations:
         chunk = _next_event(config, session.iteration) - session.iteration
         session.model.learn(total_timesteps=chunk * spi, reset_num_timesteps=False, callback=monitor, progress_bar=False)
         session.iteration = iteration = session.model.num_timesteps // spi
@@ -454,16 +458,25 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
             monitor.decay_start = _decay_start(config, run, monitor.decay_start, bar, lifted_frames)
             if bar is not None:
                 bar.write(_summary(iteration, spi, final_rows))
-        if _due(iteration, config.checkpoint_every) or iteration in config.checkpoint_at or is_last:
+        stopped = _reached_stop(config, [r for r in final_rows if r["iteration"] == iteration])
+        if _due(iteration, config.checkpoint_every) or iteration in config.checkpoint_at or is_last or stopped:
             _checkpoint(session)
             _keep_best(session, [r for r in final_rows if r["iteration"] == iteration])
+        if stopped and bar is not None:
+            bar.write(f"stopped at iteration {iteration}: deterministic S reached stop_at_success {config.stop_at_success}")
     if bar is not None:
         bar.close()
     session.env.close()
     if not final_rows:  # nothing left to train: report the run's last evaluation
         rows = run.read_metrics()
         final_rows = [r for r in rows if r["iteration"] == rows[-1]["iteration"]] if rows else []
-    return TrainResult(run.path, session.iteration, session.wall(), final_rows)
+    return TrainResult(run.path, session.iteration, session.wall(), final_rows, stopped)
+
+
+def _reached_stop(config: TrainConfig, rows: list[dict[str, Any]]) -> bool:
+    """Whether one evaluation's rows (possibly none) reach ``config.stop_at_success`` (mean deterministic S)."""
+    success = [r["success"] for r in rows if r["mode"] == "deterministic"]
+    return config.stop_at_success is not None and bool(success) and float(np.mean(success)) >= config.stop_at_success
 
 
 class TrainingDiverged(ValueError):
