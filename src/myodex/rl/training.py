@@ -44,7 +44,7 @@ class TrainResult:
     iteration: int
     wall_time_s: float
     final_metrics: list[dict[str, Any]]
-    stopped: bool = False  # ended before its budget at config.stop_at_success
+    stopped: bool = False  # ended by config.stop_at_success (possibly at the budget's last evaluation)
 
 
 def make_training_env(config: TrainConfig) -> VecNormalize:
@@ -381,9 +381,9 @@ def _keep_best(session: _Session, rows: list[dict[str, Any]]) -> None:
     """Point best.json at this iteration's checkpoint if its evaluation (``rows``, possibly none) has the
     highest mean deterministic S so far: a policy can lose what it learned (a solved duck-lift fell from
     0.985 to 0.716 over its last 1.2M samples), and the checkpoints that held it would be pruned."""
-    success = [r["success"] for r in rows if r["mode"] == "deterministic"]
-    if success:
-        session.run.mark_best(session.iteration, float(np.mean(success)))
+    success = _mean_deterministic_success(rows)
+    if success is not None:
+        session.run.mark_best(session.iteration, success)
 
 
 def _replay_buffer_path(run: RunDirectory, iteration: int) -> Path:
@@ -454,14 +454,15 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
         is_last = iteration >= config.iterations
         if _due(iteration, config.eval_every) or is_last:
             final_rows = _evaluate(session, tasks)
-            monitor.eval_success = float(np.mean([r["success"] for r in final_rows if r["mode"] == "deterministic"]))
+            monitor.eval_success = _mean_deterministic_success(final_rows)
             monitor.decay_start = _decay_start(config, run, monitor.decay_start, bar, lifted_frames)
             if bar is not None:
                 bar.write(_summary(iteration, spi, final_rows))
-        stopped = _reached_stop(config, [r for r in final_rows if r["iteration"] == iteration])
+        evaluated_now = [r for r in final_rows if r["iteration"] == iteration]
+        stopped = _reached_stop(config, evaluated_now)
         if _due(iteration, config.checkpoint_every) or iteration in config.checkpoint_at or is_last or stopped:
             _checkpoint(session)
-            _keep_best(session, [r for r in final_rows if r["iteration"] == iteration])
+            _keep_best(session, evaluated_now)
         if stopped and bar is not None:
             bar.write(f"stopped at iteration {iteration}: deterministic S reached stop_at_success {config.stop_at_success}")
     if bar is not None:
@@ -473,10 +474,16 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
     return TrainResult(run.path, session.iteration, session.wall(), final_rows, stopped)
 
 
-def _reached_stop(config: TrainConfig, rows: list[dict[str, Any]]) -> bool:
-    """Whether one evaluation's rows (possibly none) reach ``config.stop_at_success`` (mean deterministic S)."""
+def _mean_deterministic_success(rows: list[dict[str, Any]]) -> float | None:
+    """Mean deterministic S over one evaluation's rows (None: no deterministic row)."""
     success = [r["success"] for r in rows if r["mode"] == "deterministic"]
-    return config.stop_at_success is not None and bool(success) and float(np.mean(success)) >= config.stop_at_success
+    return float(np.mean(success)) if success else None
+
+
+def _reached_stop(config: TrainConfig, rows: list[dict[str, Any]]) -> bool:
+    """Whether one evaluation's rows (possibly none) reach ``config.stop_at_success``."""
+    success = _mean_deterministic_success(rows)
+    return config.stop_at_success is not None and success is not None and success >= config.stop_at_success
 
 
 class TrainingDiverged(ValueError):
