@@ -268,11 +268,12 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
                                "(benchmarks/exploration_lift.py)", env=_LIGHT, ppo=_SDE),
 )}
 # The default recipe of each robot; a user's --recipe always wins. The MyoHand's is the best of the study
-# (docs/learning.md, "Twenty-fourth session"): from scratch, one set of settings, on the corrected object masses at a
-# 4 ms step it solves stamp-stamp1, mug-drink3 (two seeds) and cup-drink1 (det S >= 0.8 at 1.80M / 1.43M and 1.47M /
-# 2.25M samples), where 'shaped-grasp-arm-annealed' (the default before, the same recipe on the rigid carry) solved
-# stamp-stamp1 at 1.97M, cup-drink1 at 2.21M and the mug with neither seed by 2.5M; on duck-lift the two carries differ
-# by at most 6 mm. No Adroit recipe lifts yet, so the Adroit keeps the paper's learner.
+# (docs/learning.md, "Twenty-fourth session", "Twenty-sixth session"): from scratch, one set of settings, on the
+# corrected object masses at a 4 ms step it solves 6 of the panel's 8 runs (two seeds each; det S >= 0.8 at 1.19M
+# samples on duck-lift, 1.80M / 1.76M on stamp-stamp1, 1.43M / 1.47M on mug-drink3, 2.25M on cup-drink1; not duck-lift's
+# and cup-drink1's seed 1), where 'shaped-grasp-arm-annealed' (the default before, the same recipe on the rigid carry)
+# solved 5 (not the mug with either seed, nor cup-drink1's seed 1). No Adroit recipe lifts yet, so the Adroit keeps
+# the paper's learner.
 DEFAULT_RECIPES = {"myohand": "shaped-grasp-arm-in-range", "adroit": "paper"}
 DEFAULT_RECIPE = DEFAULT_RECIPES["myohand"]
 
