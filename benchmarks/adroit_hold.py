@@ -1,6 +1,6 @@
 """Does a zero action hold the Adroit at its retargeted pre-grasp? Drift per task after N steps.
 
-    python benchmarks/adroit_hold.py [--tasks all] [--steps 25] [--adroit-arm tcdm|stiff]
+    python benchmarks/adroit_hold.py [--tasks all] [--steps 25] [--adroit-arm tcdm|stiff] [--adroit-fingers tcdm|stiff]
 
 Prints, per task and summarised, the largest arm-slide drift (mm), the largest hand-joint drift (rad)
 and how far the object moved (mm) after ``--steps`` 20 ms steps of action 0 (``position_action=
@@ -14,7 +14,7 @@ import argparse
 import numpy as np
 
 from myodex.env import EnvConfig, TrackingBatch
-from myodex.physics import AdroitArm, PhysicsConfig
+from myodex.physics import AdroitArm, AdroitFingers, PhysicsConfig
 from myodex.robots import adroit_pregrasps
 from myodex.tasks import resolve_tasks
 
@@ -24,9 +24,12 @@ def main() -> None:
     parser.add_argument("--tasks", default="all")
     parser.add_argument("--steps", type=int, default=25)
     parser.add_argument("--adroit-arm", default=PhysicsConfig().adroit_arm, choices=AdroitArm.__args__, help="PhysicsConfig.adroit_arm")
+    parser.add_argument("--adroit-fingers", default=PhysicsConfig().adroit_fingers, choices=AdroitFingers.__args__,
+                        help="PhysicsConfig.adroit_fingers")
     args = parser.parse_args()
     tasks = [t for t in resolve_tasks(args.tasks) if t.name in adroit_pregrasps()]
-    batch = TrackingBatch(tasks, EnvConfig(robot="adroit", physics=PhysicsConfig(adroit_arm=args.adroit_arm)), seed=0)
+    physics = PhysicsConfig(adroit_arm=args.adroit_arm, adroit_fingers=args.adroit_fingers)
+    batch = TrackingBatch(tasks, EnvConfig(robot="adroit", physics=physics), seed=0)
     start = batch.backend.qpos.copy()
     failed = np.zeros(batch.num_envs, dtype=bool)
     for _ in range(args.steps):

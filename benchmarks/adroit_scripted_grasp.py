@@ -12,13 +12,14 @@ the object (contact sensors) when the carry starts and the mean grip term while 
 two fingers on the object).
 
     python benchmarks/adroit_scripted_grasp.py [--tasks duck-lift,stamp-stamp1,mug-drink3,cup-drink1] \
-        [--squeeze 0.3] [--synthesis v2] [--grasp synthesised|retargeted] [--adroit-arm tcdm|stiff] [--trace TASK] \
+        [--squeeze 0.3] [--synthesis v2] [--grasp synthesised|retargeted] [--adroit-arm tcdm|stiff] [--adroit-fingers tcdm|stiff] [--trace TASK] \
         [--out FILE]
 
 ``--grasp retargeted`` scripts a different grasp: the MyoHand's synthesised grasp (the same ``--synthesis`` version,
 the one its learners lift with) retargeted onto the Adroit by ``env.retarget.retarget``, the pre-grasps' keypoint IK
 (about 10-15 s per task); the default ``synthesised`` is the Adroit's own search from its retargeted pre-grasp.
-``--adroit-arm stiff`` runs the same script on the stiffer arm servos (``PhysicsConfig.adroit_arm``).
+``--adroit-arm stiff`` runs the same script on the stiffer arm servos (``PhysicsConfig.adroit_arm``), ``--adroit-fingers
+stiff`` on the stiffer, torque-capped finger servos (``PhysicsConfig.adroit_fingers``).
 ``--trace TASK`` also prints that task's script step by step: the object's height above its rest, the palm's
 distance from the object, the digits touching it, the hand's total normal force on it and the largest
 hand servo torque, to see where a grasp is lost.
@@ -39,7 +40,7 @@ from myodex.env.grasp_synthesis import DIGITS, SYNTHESIS_VERSIONS, GraspCost, sy
 from myodex.env.kinematics import minimum_jerk, object_following_arm
 from myodex.env.muscle_hold import last_resting_frame, robot_start
 from myodex.env.retarget import retarget
-from myodex.physics import AdroitArm, PhysicsConfig
+from myodex.physics import AdroitArm, AdroitFingers, PhysicsConfig
 from myodex.robots import ARM_ROOT_JOINT, ROBOTS
 from myodex.tasks import CONTROL_DT, resolve_tasks
 
@@ -51,7 +52,8 @@ def adroit_grasp(task, physics: PhysicsConfig, pregrasp: str, synthesis: str, so
     """The Adroit grasp the script closes on, and its ``GraspCost`` parts (digit distances)."""
     if source == "synthesised":
         return synthesised_grasp(task.name, physics, pregrasp, "adroit", version=synthesis)
-    myohand_physics = dataclasses.replace(physics, adroit_arm=PhysicsConfig().adroit_arm)  # the MyoHand rejects "stiff"
+    myohand_physics = dataclasses.replace(physics, adroit_arm=PhysicsConfig().adroit_arm,
+                                          adroit_fingers=PhysicsConfig().adroit_fingers)  # the MyoHand rejects "stiff"
     myohand = scene.load_model(task.object, myohand_physics)
     adroit = scene.load_model(task.object, physics, "adroit")
     grasp = synthesised_grasp(task.name, myohand_physics, pregrasp, "myohand", version=synthesis)[0]
@@ -142,14 +144,15 @@ def main() -> None:
     parser.add_argument("--grasp", default="synthesised", choices=GRASPS,
                         help="the Adroit's own synthesised grasp, or the MyoHand's retargeted onto it")
     parser.add_argument("--adroit-arm", default=PhysicsConfig().adroit_arm, choices=AdroitArm.__args__)
+    parser.add_argument("--adroit-fingers", default=PhysicsConfig().adroit_fingers, choices=AdroitFingers.__args__)
     parser.add_argument("--trace", default=None, metavar="TASK", help="also print this task's script step by step")
     parser.add_argument("--out", default=None, help="write the JSON record here (default: nowhere)")
     args = parser.parse_args()
-    physics = PhysicsConfig(adroit_arm=args.adroit_arm)
+    physics = PhysicsConfig(adroit_arm=args.adroit_arm, adroit_fingers=args.adroit_fingers)
     rows = [scripted(task, args.squeeze, args.synthesis, physics, trace=task.name == args.trace, grasp_source=args.grasp)
             for task in resolve_tasks(args.tasks)]
-    print(f"Adroit ({args.adroit_arm} arm), scripted grasp ({args.grasp} {args.synthesis}, squeeze {args.squeeze}) and rigid carry "
-          f"along the reference")
+    print(f"Adroit ({args.adroit_arm} arm, {args.adroit_fingers} fingers), scripted grasp ({args.grasp} {args.synthesis}, "
+          f"squeeze {args.squeeze}) and rigid carry along the reference")
     print(f"{'task':16s} {'thumb':>6s} {'fingers (mm)':>26s} {'S':>6s} {'max lift':>9s} {'off table':>9s} {'length':>7s} {'arm lag':>8s} {'past range':>10s} {'target speed':>12s}  touching when the carry starts, mean grip while carrying")
     for row in rows:
         fingers = ", ".join(f"{k} {v:.1f}" for k, v in row["fingers_mm"].items())

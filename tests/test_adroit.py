@@ -344,6 +344,34 @@ def test_stiff_adroit_arm_follows_a_moving_target_and_is_adroit_only():
         physics.PhysicsConfig(adroit_arm="soft")
 
 
+def _finger_torques(physics_config: physics.PhysicsConfig, past: float) -> np.ndarray:
+    """The finger and thumb servos' torque magnitudes with every target ``past`` rad from its joint, upward unless
+    that leaves the control range (one mj_forward)."""
+    model = physics.load_model("duck", physics_config, "adroit")
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    hand = slice(8, model.nu)  # after the 6 arm and 2 wrist servos
+    upward = data.actuator_length[hand] + past <= model.actuator_ctrlrange[hand, 1]
+    data.ctrl[hand] = data.actuator_length[hand] + np.where(upward, past, -past)
+    mujoco.mj_forward(model, data)
+    return np.abs(data.actuator_force[hand])
+
+
+def test_stiff_adroit_fingers_press_harder_near_the_target_but_no_harder_at_the_cap_and_are_adroit_only():
+    stiff = physics.PhysicsConfig(adroit_fingers="stiff")
+    model, tcdm = physics.load_model("duck", stiff, "adroit"), physics.load_model("duck", robot="adroit")
+    np.testing.assert_allclose(model.actuator_gainprm[:8], tcdm.actuator_gainprm[:8])  # arm and wrist as TCDM
+    np.testing.assert_allclose(model.actuator_ctrlrange, tcdm.actuator_ctrlrange)  # same action map
+    np.testing.assert_allclose(_finger_torques(physics.PhysicsConfig(), 0.05), 0.05, atol=1e-6)  # kp 1
+    np.testing.assert_allclose(_finger_torques(stiff, 0.05), 0.5, atol=1e-6)  # kp 10
+    np.testing.assert_allclose(_finger_torques(stiff, 0.2), 1.0, atol=1e-6)  # capped at 1 N m, not 2
+    np.testing.assert_allclose(_finger_torques(physics.PhysicsConfig(), 0.2), 0.2, atol=1e-6)
+    with pytest.raises(ValueError, match="adroit_fingers='stiff' changes the Adroit's finger servos; robot 'myohand'"):
+        physics.load_model("duck", stiff)
+    with pytest.raises(ValueError, match="adroit_fingers must be one of"):
+        physics.PhysicsConfig(adroit_fingers="soft")
+
+
 def test_grasp_arm_action_on_the_adroit_centres_the_arm_servos_on_the_path():
     """arm_action="grasp" on position servos: action 0's arm targets follow the path (pre-grasp arm to the
     synthesised grasp's arm, then carried with the object), the hand's stay at the pre-grasp, and +-1 still

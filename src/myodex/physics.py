@@ -72,6 +72,7 @@ ArmDynamics = Literal["compensated", "myosuite"]
 ObjectCollision = Literal["contact", "myosuite"]
 ObjectMass = Literal["collision", "myosuite"]
 AdroitArm = Literal["tcdm", "stiff"]
+AdroitFingers = Literal["tcdm", "stiff"]
 
 
 @dataclass(frozen=True)
@@ -84,13 +85,14 @@ class PhysicsConfig:
     object_mass: ObjectMass = "collision"  # the object's mass from its collision geoms only (not its render mesh)
     max_hull_vertices: int = 0  # >0: cap the convex hulls of the object's collision meshes (MuJoCo maxhullvert)
     adroit_arm: AdroitArm = "tcdm"  # the Adroit's arm servos: TCDM's, or stiffer ones that follow a moving target
+    adroit_fingers: AdroitFingers = "tcdm"  # the Adroit's finger servos: TCDM's kp 1, or kp 10 capped at 1 N m
 
     def __post_init__(self):
         if self.max_hull_vertices and self.max_hull_vertices < 4:
             raise ValueError("max_hull_vertices must be 0 (no cap) or at least 4")
         for name, options in (("arm_dynamics", ArmDynamics.__args__), ("contact_model", tuple(CONTACT_MODELS)),
                               ("object_collision", ObjectCollision.__args__), ("object_mass", ObjectMass.__args__),
-                              ("adroit_arm", AdroitArm.__args__)):
+                              ("adroit_arm", AdroitArm.__args__), ("adroit_fingers", AdroitFingers.__args__)):
             value = getattr(self, name)
             if value not in options:
                 raise ValueError(f"{name} must be one of {list(options)}, got {value!r}")
@@ -116,6 +118,8 @@ def load_model(object_name: str, physics: PhysicsConfig = PhysicsConfig(), robot
         _cap_hulls(spec, object_name, physics.max_hull_vertices)
     if physics.adroit_arm == "stiff":
         hand.stiffen_arm(spec)
+    if physics.adroit_fingers == "stiff":
+        hand.stiffen_fingers(spec)
     if CONTACT_MODELS[physics.contact_model] is not None:
         _grip_contacts(spec, object_name, CONTACT_MODELS[physics.contact_model])
     add_contact_sensors(spec, object_name, hand.grip_digits, hand.table_body)

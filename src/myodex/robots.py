@@ -63,8 +63,15 @@ class Robot(abc.ABC):
 
     def stiffen_arm(self, spec: mujoco.MjSpec) -> None:
         """``adroit_arm="stiff"``: only the Adroit has it (the MyoHand's shoulder is fixed under ``arm_dynamics``)."""
-        raise ValueError(f"adroit_arm='stiff' changes the Adroit's arm servos; robot {self.name!r} has none of them "
-                         f"(leave adroit_arm='tcdm', or use robot='adroit')")
+        raise self._adroit_only("adroit_arm", "arm")
+
+    def stiffen_fingers(self, spec: mujoco.MjSpec) -> None:
+        """``adroit_fingers="stiff"``: only the Adroit has it (the MyoHand's fingers are driven by muscles)."""
+        raise self._adroit_only("adroit_fingers", "finger")
+
+    def _adroit_only(self, setting: str, servos: str) -> ValueError:
+        return ValueError(f"{setting}='stiff' changes the Adroit's {servos} servos; robot {self.name!r} has none of "
+                          f"them (leave {setting}='tcdm', or use robot='adroit')")
 
     def closing_actuator_ids(self, model: mujoco.MjModel) -> np.ndarray:
         """Indices of ``closing_actuators`` in ``model`` (a scene of this robot)."""
@@ -128,6 +135,12 @@ ADROIT_STIFF_ARM_KP = {"ARTx": 2800.0, "ARTy": 2800.0, "ARTz": 2800.0, "ARRx": 6
 ADROIT_STIFF_SLIDE_DAMPING = 117.0  # N s/m: 2 * 0.5 * sqrt(2800 N/m * 4.91 kg)
 ADROIT_WRIST_KP = 5.0  # WRJ1, WRJ0 (gymnasium: 10)
 ADROIT_FINGER_KP = 1.0  # every finger and thumb joint (as gymnasium)
+# adroit_fingers="stiff": at kp 1 N m/rad a finger 0.1 rad past contact presses with 0.1 N m, so a scripted
+# fingertip grasp drops the duck once the arm moves (1.5 cm up for 3 steps); at kp 10 the same script carries it
+# 10.9 cm up for 28 steps. The torque is capped at 1 N m, below what TCDM's kp-1 servos reach with a target at the
+# far end of a 1.6 rad range: stiffer near the target, no stronger (docs/adroit.md "Finger servos").
+ADROIT_STIFF_FINGER_KP = 10.0
+ADROIT_STIFF_FINGER_TORQUE = 1.0  # N m
 ADROIT_THJ4_RANGE = (-1.0, 1.0)  # TCDM's ctrlrange for the thumb base (gymnasium leaves the default -1 1)
 ADROIT_REMOVED_BODIES = ("Object", "vive_tracker")  # the relocate task's ball and its mocap tracker
 ADROIT_REMOVED_SITES = ("target",)
@@ -172,6 +185,13 @@ class Adroit(Robot):
                 actuator.set_to_position(kp=ADROIT_STIFF_ARM_KP[actuator.target])
         for joint in ("ARTx", "ARTy", "ARTz"):
             spec.joint(joint).damping = ADROIT_STIFF_SLIDE_DAMPING
+
+    def stiffen_fingers(self, spec: mujoco.MjSpec) -> None:
+        for actuator in spec.actuators:
+            if actuator.target not in ADROIT_ARM_RANGES and not actuator.target.startswith("WR"):
+                actuator.set_to_position(kp=ADROIT_STIFF_FINGER_KP)
+                actuator.forcelimited = 1  # mjLIMITED_TRUE
+                actuator.forcerange = [-ADROIT_STIFF_FINGER_TORQUE, ADROIT_STIFF_FINGER_TORQUE]
 
     def pregrasp(self, task_name: str, config) -> np.ndarray:
         if config.pregrasp != "repaired":

@@ -168,6 +168,10 @@ _ADROIT_GRASP = _ADROIT + ("grasp_init=0.25", "grasp_target=synthesised", "grasp
 # (a scripted carry never lifts), the stiff ones by 2-8.5 cm (the same script carries the mug 55.6 cm up); action 0
 # then reaches the grasp's arm while the object rests and carries it along the reference (docs/adroit.md).
 _ADROIT_GRASP_ARM = _ADROIT_GRASP + ("adroit_arm=stiff", "arm_action=grasp")
+# And fingers that hold what they close on: on TCDM's kp-1 finger servos the scripted grasp drops the duck once the
+# arm moves (1.5 cm up for 3 steps), on kp 10 capped at 1 N m it carries it 10.9 cm up for 28 steps; with the
+# MyoHand default's in-range carry and exploration (the arm's std 0.05, all annealed to 0.05 from 1M samples).
+_ADROIT_GRIP = _ADROIT_GRASP_ARM + ("adroit_fingers=stiff", "arm_path=in-range")
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("paper", "the paper's PPO and reward (TCDM where it is silent) on myodex's physics defaults"),
@@ -255,6 +259,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("adroit-grasp-arm", "'adroit-grasp' on the stiff arm servos (adroit_arm=stiff), with action 0's arm reaching "
                                "the synthesised grasp's arm while the object rests and carrying it along the reference",
            env=_ADROIT_GRASP_ARM, ppo=_HARDER_UPDATES),
+    Recipe("adroit-grip", "'adroit-grasp-arm' on stiffer, torque-capped finger servos (adroit_fingers=stiff) with the "
+                          "MyoHand default's in-range carry and exploration decay", env=_ADROIT_GRIP,
+           ppo=_REACH_PPO_ANNEALED),
     Recipe("adroit-plan", "'adroit-grasp-arm' from a behaviour clone of an open-loop plan of each task (myodex plan: "
                           "CEM from the pre-grasp, the +0.2 finger-flexion bias), exploration std 0.05 around it",
            env=_ADROIT_GRASP_ARM, ppo=_HARDER_UPDATES + ("log_std_init=-3.0",), plan_demonstrations=True),
