@@ -55,12 +55,16 @@ def test_play_trace_follows_the_reference_step_by_step_and_names_the_missed_step
     assert all(r["in_hand_rotation_deg"] == "" for r in rows[:first_lifted])
     turned = np.array([float(r["in_hand_rotation_deg"]) for r in rows[first_lifted:]])
     assert turned[0] == 0.0 and 1.0 < turned.max() < 15.0
+    assert all(r["digits_on_object"] == "" for r in rows)  # kinematic playback simulates no contact
     code, out, _ = _run(capsys, "play", "duck-lift", "--trace", str(path))
     rows = list(csv.DictReader(path.open()))
     lifted = [int(r["step"]) for r in rows if float(r["target_height_cm"]) > 2]
     assert code == 0 and all(r["within"] == "False" for r in rows if int(r["step"]) in lifted[5:])
     assert all(float(r["object_height_cm"]) < 2 for r in rows)
     assert all(r["in_hand_rotation_deg"] == "" for r in rows)  # never lifted: nothing held to turn
+    touching = [r["digits_on_object"].split("+") for r in rows if r["digits_on_object"]]
+    assert touching and all(set(t) <= {"thumb", "index", "middle", "ring", "little"} for t in touching)
+    assert "thumb" in touching[0]  # the pre-grasp's thumb is on the duck from the first step
     runs = missed_steps([{"step": int(r["step"]), "within": r["within"] == "True"} for r in rows])
     assert runs and f"steps {runs[0][0]}-{runs[0][1]}" in out
     assert missed_steps([{"step": s, "within": s in (3, 4, 7)} for s in range(1, 10)]) == [(1, 2), (5, 6), (8, 9)]

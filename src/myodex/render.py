@@ -14,6 +14,7 @@ import numpy as np
 
 from myodex import physics, rotations
 from myodex.robots import get_robot
+from myodex.env.grasp_synthesis import DIGITS
 from myodex.env.rollout import rollout
 from myodex.tasks import CONTROL_DT, Task
 
@@ -84,7 +85,8 @@ def record_episode(batch, step, renderer: EpisodeRenderer | None = None
     it; returns the episode's metrics, with a renderer one frame per step (target as a ghost), and the
     per-step trace (``trace_row``): where along the reference the episode scored and where it did not, and
     from the first step the object is ``reward.lift_height`` up, how far it has turned in the hand since
-    (``in_hand_rotation_deg``, blank before)."""
+    (``in_hand_rotation_deg``, blank before), and which digits touch it (``digits_on_object``, e.g.
+    ``thumb+index``: whether the hand holds the object or pushes it)."""
     frames: list[np.ndarray] = []
     trace: list[dict] = []
     lifted_in_hand = None  # the object's orientation in the hand when it was first lifted
@@ -102,6 +104,7 @@ def record_episode(batch, step, renderer: EpisodeRenderer | None = None
             lifted_in_hand = in_hand
         row["in_hand_rotation_deg"] = ("" if lifted_in_hand is None else
                                        round(float(np.degrees(rotations.angle_between(in_hand, lifted_in_hand)[0])), 2))
+        row["digits_on_object"] = "+".join(d for d, on in zip(DIGITS, batch.digits_touching()[0]) if on)
         trace.append(row)
         snapshot()
         if 0 in done.ended:  # the batch is reset only when the next step is asked for

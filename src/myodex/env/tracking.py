@@ -533,10 +533,15 @@ class TrackingBatch:
         kinematic playback, which simulate nothing)."""
         return self.backend.sensordata[:, self._table_column] > 0
 
+    def digits_touching(self) -> np.ndarray:
+        """(N, 5) bool: which digits (``grasp_synthesis.DIGITS``) touch the object (at the last MuJoCo step, as
+        ``on_table``)."""
+        return self.backend.sensordata[:, self._grip_columns] > 0
+
     def grip(self) -> np.ndarray:
         """(N,) in [0, 1]: 0 unless the thumb touches the object, then half for each finger that also
         touches it, up to two (thumb-finger opposition: a pinch, a tripod or a power grip all have it)."""
-        touching = self.backend.sensordata[:, self._grip_columns] > 0
+        touching = self.digits_touching()
         return touching[:, 0] * np.minimum(touching[:, 1:].sum(axis=1), GRIP_FINGERS) / GRIP_FINGERS
 
     def _muscle_activation(self) -> np.ndarray:
