@@ -4,7 +4,7 @@ Every run is a ``myodex train --recipe R --tasks T --seed S --samples N [--env K
 ``RUN_ROOT/<recipe>-<task>-s<seed>`` (``--name`` changes the pattern),
 run through the experiment runner (idempotent: finished runs are skipped, interrupted ones resume from
 their last checkpoint, so the same command continues a study on a fresh machine). ``--summary-only``
-skips training. The summary (Markdown table + curves of deterministic S and max lift over samples and
+skips training. The summary (Markdown table + curves of deterministic S, E and max lift over samples and
 over wall time) goes to ``--out`` (default: RUN_ROOT/summary.md); nothing is written into tracked files
 unless ``--out`` points there.
 
@@ -95,11 +95,13 @@ def plot(rows: list[dict], out: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, 2, figsize=(12, 8))
+    panels = (("success", 1.0, "deterministic S"), ("object_error", 1000.0, "deterministic E (mm)"),
+              ("max_lift", 100.0, "max lift (cm)"))
+    fig, axes = plt.subplots(2, len(panels), figsize=(18, 8))
     for row in rows:
         label = f"{row['recipe']} {row['task']} s{row['seed']}"
         curve = row["curve"]
-        for col, (key, scale, name) in enumerate((("success", 1.0, "deterministic S"), ("max_lift", 100.0, "max lift (cm)"))):
+        for col, (key, scale, name) in enumerate(panels):
             y = [r[key] * scale for r in curve]
             axes[0, col].plot([r["samples"] / 1e6 for r in curve], y, label=label)
             axes[1, col].plot([r["wall_time_s"] / 60 for r in curve], y, label=label)
