@@ -135,10 +135,11 @@ ADROIT_STIFF_ARM_KP = {"ARTx": 2800.0, "ARTy": 2800.0, "ARTz": 2800.0, "ARRx": 6
 ADROIT_STIFF_SLIDE_DAMPING = 117.0  # N s/m: 2 * 0.5 * sqrt(2800 N/m * 4.91 kg)
 ADROIT_WRIST_KP = 5.0  # WRJ1, WRJ0 (gymnasium: 10)
 ADROIT_FINGER_KP = 1.0  # every finger and thumb joint (as gymnasium)
-# adroit_fingers="stiff": at kp 1 N m/rad a finger 0.1 rad past contact presses with 0.1 N m, so a scripted
-# fingertip grasp drops the duck once the arm moves (1.5 cm up for 3 steps); at kp 10 the same script carries it
-# 10.9 cm up for 28 steps. The torque is capped at 1 N m, below what TCDM's kp-1 servos reach with a target at the
-# far end of a 1.6 rad range: stiffer near the target, no stronger (docs/adroit.md "Finger servos").
+# adroit_fingers="stiff": at kp 1 N m/rad a finger 0.1 rad past contact presses with 0.1 N m; at kp 10 the scripted
+# fingertip grasp (squeeze 0.3) takes the duck 10.9 cm up for 28 steps instead of 0.5 cm for none, though by throwing
+# it, not holding it, and a learner on it still holds the duck still. The torque is capped at 1 N m, below what TCDM's
+# kp-1 servos reach with a target at the far end of a 1.6 rad range: stiffer near the target, no stronger
+# (docs/adroit.md "Stiffer finger servos under a learner").
 ADROIT_STIFF_FINGER_KP = 10.0
 ADROIT_STIFF_FINGER_TORQUE = 1.0  # N m
 ADROIT_THJ4_RANGE = (-1.0, 1.0)  # TCDM's ctrlrange for the thumb base (gymnasium leaves the default -1 1)
@@ -149,6 +150,11 @@ ADROIT_REMOVED_SITES = ("target",)
 # oppose and flex along mixed signs and are left out.
 ADROIT_CLOSING_SERVOS = tuple(f"A_{finger}J{j}" for finger in ("FF", "MF", "RF", "LF") for j in (2, 1, 0))
 ADROIT_PREGRASPS = "adroit_pregrasps.json"  # package data (myodex/data), written by scripts/adroit_pregrasps.py
+
+
+def _drives_a_digit(joint: str) -> bool:
+    """Whether an Adroit servo on ``joint`` moves a finger or the thumb (not the arm, not the wrist WRJ0/WRJ1)."""
+    return joint not in ADROIT_ARM_RANGES and not joint.startswith("WR")
 
 
 @dataclass(frozen=True)
@@ -169,7 +175,7 @@ class Adroit(Robot):
             spec.joint(joint).range = [low, high]
         for actuator in spec.actuators:
             joint = actuator.target
-            kp = ADROIT_ARM_KP.get(joint, ADROIT_WRIST_KP if joint.startswith("WR") else ADROIT_FINGER_KP)
+            kp = ADROIT_FINGER_KP if _drives_a_digit(joint) else ADROIT_ARM_KP.get(joint, ADROIT_WRIST_KP)
             if joint in ADROIT_ARM_RANGES:
                 actuator.ctrlrange = list(ADROIT_ARM_RANGES[joint])
             elif joint == "THJ4":
@@ -188,7 +194,7 @@ class Adroit(Robot):
 
     def stiffen_fingers(self, spec: mujoco.MjSpec) -> None:
         for actuator in spec.actuators:
-            if actuator.target not in ADROIT_ARM_RANGES and not actuator.target.startswith("WR"):
+            if _drives_a_digit(actuator.target):
                 actuator.set_to_position(kp=ADROIT_STIFF_FINGER_KP)
                 actuator.forcelimited = 1  # mjLIMITED_TRUE
                 actuator.forcerange = [-ADROIT_STIFF_FINGER_TORQUE, ADROIT_STIFF_FINGER_TORQUE]

@@ -168,9 +168,9 @@ _ADROIT_GRASP = _ADROIT + ("grasp_init=0.25", "grasp_target=synthesised", "grasp
 # (a scripted carry never lifts), the stiff ones by 2-8.5 cm (the same script carries the mug 55.6 cm up); action 0
 # then reaches the grasp's arm while the object rests and carries it along the reference (docs/adroit.md).
 _ADROIT_GRASP_ARM = _ADROIT_GRASP + ("adroit_arm=stiff", "arm_action=grasp")
-# And fingers that hold what they close on: on TCDM's kp-1 finger servos the scripted grasp drops the duck once the
-# arm moves (1.5 cm up for 3 steps), on kp 10 capped at 1 N m it carries it 10.9 cm up for 28 steps; with the
-# MyoHand default's in-range carry and exploration (the arm's std 0.05, all annealed to 0.05 from 1M samples).
+# And stiffer fingers (kp 10 capped at 1 N m: the scripted grasp then throws the duck 10.9 cm up where TCDM's kp-1
+# fingers lift it 0.5 cm), with the MyoHand default's in-range carry and exploration (the arm's std 0.05, all annealed
+# to 0.05 from 1M samples). Screened on duck-lift: it holds the duck still from 164k samples (docs/adroit.md).
 _ADROIT_GRIP = _ADROIT_GRASP_ARM + ("adroit_fingers=stiff", "arm_path=in-range")
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
