@@ -153,6 +153,9 @@ _GRASP_ARM_LED = _GRASP_ARM + ("arm_feedforward=velocity",)
 # frames (stamp-stamp1 8%, mug-drink3 52%); solved within the ranges, position first, on all of them
 # (benchmarks/arm_path_range.py).
 _GRASP_ARM_IN_RANGE = _GRASP_ARM + ("arm_path=in-range",)
+# And that in-range path led by the servos' lag: on 4 of 4 panel runs it solved (one per task), the two that the
+# unled carry did not (duck-lift's and cup-drink1's seed 1) among them (docs/learning.md, "Twenty-seventh session").
+_GRASP_ARM_IN_RANGE_LED = _GRASP_ARM_IN_RANGE + ("arm_feedforward=velocity",)
 
 # The Adroit (position servos, no muscles, no demonstrated Adroit joints): the levers that need neither, on
 # shaped-harder's PPO updates: lifted-phase and broad tracking, no effort term, the lift curriculum, the grip
@@ -250,6 +253,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("shaped-grasp-arm-in-range", "'shaped-grasp-arm-annealed' with action 0's arm carry solved inside the arm's "
                                         "joint ranges, the held object's position first, where the rigid carry "
                                         "leaves them", env=_GRASP_ARM_IN_RANGE, ppo=_REACH_PPO_ANNEALED),
+    Recipe("shaped-grasp-arm-in-range-led", "'shaped-grasp-arm-in-range' with that in-range arm path led by the "
+                                            "shoulder servos' lag (velocity feed-forward)",
+           env=_GRASP_ARM_IN_RANGE_LED, ppo=_REACH_PPO_ANNEALED),
     Recipe("adroit-shaped", "the Adroit with the levers that need no muscles or demonstrated joints: lifted-phase and "
                             "broad tracking, no effort, the lift curriculum, the grip term, restarts where it held "
                             "the object; shaped-harder's PPO updates", env=_ADROIT, ppo=_HARDER_UPDATES),
