@@ -403,6 +403,21 @@ def test_finetune_starts_from_the_prior(trained_run, tmp_path):
     assert json.loads((tmp_path / "config.json").read_text())["init_from"] == str(trained_run)
 
 
+def test_finetune_takes_one_task_or_a_set(trained_run):
+    """The paper fine-tunes on one task; a set continues a prior on several (e.g. under another schedule)."""
+    from myodex.experiments.jobs import FinetuneJob, finetune_config
+    from myodex.tasks import UnknownTaskError
+
+    one = finetune_config(FinetuneJob(prior=str(trained_run), task="mouse-lift", iterations=1))
+    several = finetune_config(FinetuneJob(prior=str(trained_run), task="duck-lift,mouse-lift", iterations=1,
+                                          ppo=("log_std_decay_samples=1000",)))
+    assert (one.tasks, one.task_count) == ("mouse-lift", 1)
+    assert (several.tasks, several.task_count) == ("duck-lift,mouse-lift", 2)
+    assert several.ppo.log_std_decay_samples == 1000 and several.init_from == one.init_from  # the prior's latest
+    with pytest.raises(UnknownTaskError, match="duck-lfit"):
+        finetune_config(FinetuneJob(prior=str(trained_run), task="duck-lfit,mouse-lift", iterations=1))
+
+
 # ---------------------------------------------------------------------------- recipes
 def test_recipes_resolve_list_and_are_recorded(tmp_path, capsys):
     from myodex.cli import main

@@ -467,7 +467,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     finetune = sub.add_parser("finetune", help="single-task PPO starting from a prior (policy, value, normalisation)")
     finetune.add_argument("--prior", required=True, help="checkpoint, a run directory for its latest, or a shipped policy's name")
-    finetune.add_argument("--task", required=True)
+    finetune.add_argument("--task", required=True, help="the task to fine-tune on (or a set or comma list: a "
+                          "multi-task continuation of the prior)")
     finetune.add_argument("--reset-log-std", action="store_true",
                           help="restart exploration at ppo.log_std_init (default: keep the prior's)")
     _training_options(finetune)

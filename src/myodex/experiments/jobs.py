@@ -49,13 +49,14 @@ class TrainJob:
 
 @dataclass(frozen=True)
 class FinetuneJob:
-    """Single-task PPO from a prior checkpoint (``prior``: a checkpoint or a run directory, meaning
-    its latest checkpoint when the fine-tuning starts; a resumed fine-tuning keeps the one it began
-    from). Algorithm, network, environment layout and learner settings are the prior's, or ``recipe``'s
-    (of the same algorithm)."""
+    """Training from a prior checkpoint (``prior``: a checkpoint or a run directory, meaning its latest
+    checkpoint when the fine-tuning starts; a resumed fine-tuning keeps the one it began from) on one task,
+    the paper's fine-tuning, or on a set (``task``: a task, set or comma list; e.g. a prior continued under
+    another schedule). Algorithm, network, environment layout and learner settings are the prior's, or
+    ``recipe``'s (of the same algorithm)."""
 
     prior: str
-    task: str
+    task: str  # a task, a set or a comma list
     iterations: int | None = None  # None: ``samples``, else the TrainConfig default
     samples: int | None = None
     recipe: str | None = None  # None: the prior's own recipe, as it was trained
@@ -216,7 +217,7 @@ def finetune_config(job: FinetuneJob, root: str | Path = ".", pinned: str | None
                          "fine-tune with a recipe of the same algorithm")
     ppo, off_policy = apply_overrides(ppo, job.ppo), apply_overrides(off_policy, job.off_policy)
     return TrainConfig(
-        tasks=_single_task(job.task), iterations=budget_iterations(job.iterations, job.samples, ppo.samples_per_iteration),
+        tasks=_task_spec(job.task), iterations=budget_iterations(job.iterations, job.samples, ppo.samples_per_iteration),
         num_envs=job.num_envs, seed=job.seed, eval_every=job.eval_every, eval_episodes=job.eval_episodes,
         checkpoint_every=job.checkpoint_every, checkpoint_at=job.checkpoint_at, stop_at_success=job.stop_at_success,
         init_from=pinned or shipped_name_of(checkpoint) or os.path.relpath(Path(checkpoint).absolute(), Path(root).absolute()),
@@ -322,12 +323,11 @@ def _train(config: TrainConfig, run_dir: Path, progress: bool) -> JobOutcome:
                       f"{result.wall_time_s:.0f} s of training{best_note}", result.final_metrics)
 
 
-def _single_task(name: str) -> str:
+def _task_spec(spec: str) -> str:
+    """``spec`` checked: one task's own name, or the set or list as given (a name it lacks is an error)."""
     from myodex.tasks import resolve_tasks
 
-    tasks = resolve_tasks(name)
-    if len(tasks) != 1:
-        raise ValueError(f"{name!r} names {len(tasks)} tasks; give exactly one task")
-    return tasks[0].name
+    tasks = resolve_tasks(spec)
+    return tasks[0].name if len(tasks) == 1 else spec
 
 
