@@ -10,7 +10,10 @@ unless ``--out`` points there.
 
     python benchmarks/learning.py --recipes paper,shaped --tasks duck-lift,mug-drink3 --seeds 0 \\
         --samples 300000 --run-root runs/study --workers 2 [--env KEY=VALUE ...] [--name PATTERN] \\
-        [--stop-at-success 0.8] [--summary-only] [--out FILE]
+        [--stop-at-success 0.8 [--stop-at-lifted-success 0.5]] [--summary-only] [--out FILE]
+
+A run counts as solved at its first evaluation with deterministic S >= 0.8 and, where the reference lifts,
+deterministic lifted S >= 0.5 (issue 10's target: sliding along the resting frames is not solving).
 
 The seventeenth session's runs on the corrected masses at a 4 ms step, for example:
 
@@ -34,6 +37,7 @@ from myodex.rl.run_dir import RunDirectory
 from myodex.tasks import resolve_tasks
 
 SOLVED = 0.8  # deterministic S
+LIFTED_SOLVED = 0.5  # deterministic lifted S, where the reference lifts
 MILESTONES = (100_000, 300_000, 500_000, 1_000_000, 2_500_000)  # samples at which S is reported
 
 
@@ -45,21 +49,27 @@ def run_name(recipe: str, task: str, seed: int, pattern: str = NAME) -> str:
 
 
 def plan(recipes, tasks, seeds, samples: int, eval_every: int, env=(), pattern: str = NAME,
-         stop_at_success: float | None = None) -> Plan:
+         stop_at_success: float | None = None, stop_at_lifted_success: float | None = None) -> Plan:
     runs = Plan(spec="learning", scale=1.0, tasks=list(tasks))
     for recipe in recipes:
         for task in tasks:
             for seed in seeds:
                 config = get_recipe(recipe).train_config(task, samples=samples, seed=seed, eval_every=eval_every,
                                                          checkpoint_every=eval_every, eval_episodes=5, env=env,
-                                                         stop_at_success=stop_at_success)
+                                                         stop_at_success=stop_at_success,
+                                                         stop_at_lifted_success=stop_at_lifted_success)
                 runs.add(Run(run_name(recipe, task, seed, pattern), TrainJob(config)))
     return runs
 
 
+def is_solved(row: dict) -> bool:
+    """A deterministic evaluation row that solves its task: S >= 0.8 and, where the reference lifts, lifted S >= 0.5."""
+    return row["success"] >= SOLVED and not row["lifted_success"] < LIFTED_SOLVED  # NaN: no lifted frame
+
+
 def summarise(root: Path, recipes, tasks, seeds, pattern: str = NAME) -> tuple[list[dict], list[str]]:
     rows, lines = [], []
-    lines += ["| recipe | task | seed | samples | wall (min) | samples to S>=0.8 | minutes to S>=0.8 | "
+    lines += ["| recipe | task | seed | samples | wall (min) | samples to solved | minutes to solved | "
               + " | ".join(f"S @ {m / 1e6:g}M" for m in MILESTONES) + " | best S | max lift @ best (cm) | lifted S @ best | final S | final stochastic S / max lift (cm) / steps off table / lifted S |",
               "|" + "---|" * (11 + len(MILESTONES))]
     for recipe in recipes:
@@ -72,7 +82,7 @@ def summarise(root: Path, recipes, tasks, seeds, pattern: str = NAME) -> tuple[l
                 if not det:
                     continue
                 det.sort(key=lambda r: r["samples"])
-                solved = next((r for r in det if r["success"] >= SOLVED), None)
+                solved = next((r for r in det if is_solved(r)), None)
                 best = max(det, key=lambda r: (r["success"], -r["samples"]))
                 at = {m: next((r["success"] for r in reversed(det) if r["samples"] <= m), np.nan) if det[-1]["samples"] >= m else np.nan
                       for m in MILESTONES}
@@ -131,6 +141,8 @@ def main() -> None:
     parser.add_argument("--name", default=NAME, help=f"run directory pattern (default {NAME!r})")
     parser.add_argument("--stop-at-success", type=float, metavar="S",
                         help="end each run at its first evaluation with deterministic S >= S (e.g. 0.8, solved)")
+    parser.add_argument("--stop-at-lifted-success", type=float, metavar="L",
+                        help="and with deterministic lifted S >= L where the reference lifts (e.g. 0.5)")
     parser.add_argument("--summary-only", action="store_true")
     parser.add_argument("--out", help="summary Markdown (default: RUN_ROOT/summary.md; curves beside it)")
     args = parser.parse_args()
@@ -139,7 +151,8 @@ def main() -> None:
     seeds = [int(s) for s in args.seeds.split(",")]
     root = Path(args.run_root)
     if not args.summary_only:
-        study = plan(recipes, tasks, seeds, args.samples, args.eval_every, args.env, args.name, args.stop_at_success)
+        study = plan(recipes, tasks, seeds, args.samples, args.eval_every, args.env, args.name, args.stop_at_success,
+                     args.stop_at_lifted_success)
         run_plan(study, root, workers=args.workers)
     rows, lines = summarise(root, recipes, tasks, seeds, args.name)
     out = Path(args.out) if args.out else root / "summary.md"

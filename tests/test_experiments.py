@@ -199,3 +199,9 @@ def test_learning_study_plans_runs_with_env_overrides_and_a_name_pattern():
     assert plan.runs[0].job.config == TrainConfig.from_dict(json.loads(record.read_text()))
     default = study.plan(["paper"], ["duck-lift"], [1], 100_000, 10)
     assert default.runs[0].name == "paper-duck-lift-s1" and default.runs[0].job.config.env.substeps == 10
+    stopping = study.plan(["paper"], ["duck-lift"], [1], 100_000, 10, stop_at_success=0.8, stop_at_lifted_success=0.5)
+    assert stopping.runs[0].job.config.stop_rule == "det S >= 0.8, lifted S >= 0.5"
+    # solved: S >= 0.8 and, where the reference lifts, lifted S >= 0.5 (a slide along the resting frames is not)
+    row = {"success": 0.82, "lifted_success": 0.15}
+    assert not study.is_solved(row) and study.is_solved({**row, "lifted_success": 0.5})
+    assert study.is_solved({**row, "lifted_success": float("nan")}) and not study.is_solved({**row, "success": 0.79})

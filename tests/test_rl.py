@@ -146,7 +146,12 @@ def test_stop_at_success_ends_at_the_first_evaluation_that_reaches_it_and_stays_
     rows = len(run.read_metrics())
     again = train(config, tmp_path, progress=False)  # the same command: still stopped, nothing re-evaluated
     assert again.stopped and again.iteration == 1 and len(run.read_metrics()) == rows
-    # the stopping rule may change on resume: without it the run trains on to its budget
+    # the stopping rule may change on resume: with an unmet lifted S it trains on (mouse-lift's first
+    # evaluation tracks none of its lifted frames), without any rule to its budget
+    assert [r["lifted_success"] for r in run.read_metrics() if r["mode"] == "deterministic"][-1] == 0
+    assert train(dataclasses.replace(config, iterations=2, stop_at_lifted_success=0.5), tmp_path, progress=False).iteration == 2
+    with pytest.raises(ValueError, match="stop_at_lifted_success is a deterministic S"):
+        _tiny(stop_at_lifted_success=0)
     assert train(dataclasses.replace(config, stop_at_success=None), tmp_path, progress=False).iteration == 6
 
 

@@ -261,7 +261,7 @@ def _run_job(job, args: argparse.Namespace) -> int:
 def _run_options(args: argparse.Namespace) -> dict:
     return dict(seed=args.seed, num_envs=args.num_envs, eval_every=args.eval_every, eval_episodes=args.eval_episodes,
                 checkpoint_every=args.checkpoint_every, checkpoint_at=tuple(args.checkpoint_at),
-                stop_at_success=args.stop_at_success)
+                stop_at_success=args.stop_at_success, stop_at_lifted_success=args.stop_at_lifted_success)
 
 
 def _experiment_plan(args: argparse.Namespace):
@@ -593,6 +593,9 @@ def _training_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stop-at-success", type=float, metavar="S",
                         help="end at the first evaluation whose mean deterministic S reaches S (0.8: solved); "
                              "default: the whole budget")
+    parser.add_argument("--stop-at-lifted-success", type=float, metavar="L",
+                        help="with --stop-at-success (or alone): the mean deterministic lifted S, over the tasks "
+                             "whose reference lifts, must reach L too (0.5: a lift, not a slide)")
     parser.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override (repeatable)")
     _robot_option(parser)
     parser.add_argument("--ppo", action="append", default=[], metavar="KEY=VALUE", help="PPOConfig override (repeatable)")

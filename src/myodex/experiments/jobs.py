@@ -71,6 +71,7 @@ class FinetuneJob:
     checkpoint_every: int = _TRAIN_DEFAULTS["checkpoint_every"]
     checkpoint_at: tuple[int, ...] = ()
     stop_at_success: float | None = None
+    stop_at_lifted_success: float | None = None
     kind: ClassVar[str] = "finetune"
 
     def rebased(self, root: Path) -> "FinetuneJob":
@@ -96,6 +97,7 @@ class FinetuneJob:
             stored, iterations=budget_iterations(self.iterations, self.samples, ppo.samples_per_iteration),
             seed=self.seed, num_envs=self.num_envs, eval_every=self.eval_every, eval_episodes=self.eval_episodes,
             checkpoint_every=self.checkpoint_every, checkpoint_at=self.checkpoint_at, stop_at_success=self.stop_at_success,
+            stop_at_lifted_success=self.stop_at_lifted_success,
             reset_log_std=self.reset_log_std,
             env=apply_overrides(stored.env, self.env), ppo=ppo, off_policy=apply_overrides(stored.off_policy, self.off_policy))
 
@@ -220,6 +222,7 @@ def finetune_config(job: FinetuneJob, root: str | Path = ".", pinned: str | None
         tasks=_task_spec(job.task), iterations=budget_iterations(job.iterations, job.samples, ppo.samples_per_iteration),
         num_envs=job.num_envs, seed=job.seed, eval_every=job.eval_every, eval_episodes=job.eval_episodes,
         checkpoint_every=job.checkpoint_every, checkpoint_at=job.checkpoint_at, stop_at_success=job.stop_at_success,
+        stop_at_lifted_success=job.stop_at_lifted_success,
         init_from=pinned or shipped_name_of(checkpoint) or os.path.relpath(Path(checkpoint).absolute(), Path(root).absolute()),
         reset_log_std=job.reset_log_std, recipe=recipe, algorithm=algorithm, env=apply_overrides(env, job.env), ppo=ppo,
         off_policy=off_policy,
@@ -317,7 +320,7 @@ def _train(config: TrainConfig, run_dir: Path, progress: bool) -> JobOutcome:
     best = RunDirectory(result.run_dir).best()
     best_note = (f"; best: iteration {best['iteration']}, det S {best['success']:.3f} ({result.run_dir}/best)"
                  if best else "")
-    stop_note = f", stopped at det S >= {config.stop_at_success}" if result.stopped else ""
+    stop_note = f", stopped at {config.stop_rule}" if result.stopped else ""
     return JobOutcome(f"run {result.run_dir}: {result.iteration} iterations "
                       f"({result.iteration * config.ppo.samples_per_iteration:,} samples{stop_note}), "
                       f"{result.wall_time_s:.0f} s of training{best_note}", result.final_metrics)

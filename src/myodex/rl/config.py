@@ -188,6 +188,9 @@ class TrainConfig:
     # End the run at the first periodic evaluation whose mean deterministic S reaches this (0.8: the paper's
     # "solved"), checkpointed there; None trains the whole budget. A stopping rule, so it may change on resume.
     stop_at_success: float | None = None
+    # With it (or alone), that evaluation's mean deterministic lifted S, over the tasks whose reference lifts, must
+    # reach this too (issue 10's target: 0.5), so that a slide along the resting frames does not end the run.
+    stop_at_lifted_success: float | None = None
     init_from: str | None = None  # checkpoint to start from (fine-tuning), relative to the run root; None: from scratch
     reset_log_std: bool = False  # fine-tuning: restart exploration at ppo.log_std_init instead of the prior's
     # Plans (myodex plan, .npz) the new PPO policy is behaviour-cloned to before training, relative to the run root;
@@ -233,13 +236,23 @@ class TrainConfig:
         if self.clones_plans and (self.algorithm != "ppo" or self.init_from):
             raise ValueError("demonstrations warm-start a new PPO policy: not with an off-policy algorithm "
                              f"({self.algorithm}) or a prior (init_from)")
-        if self.stop_at_success is not None and not 0 < self.stop_at_success <= 1:
-            raise ValueError(f"stop_at_success is a deterministic S in (0, 1], got {self.stop_at_success}")
-        if self.stop_at_success is not None and self.eval_every == 0:
-            raise ValueError("stop_at_success is checked at the periodic evaluations: set --eval-every > 0")
+        for name in ("stop_at_success", "stop_at_lifted_success"):
+            value = getattr(self, name)
+            if value is not None and not 0 < value <= 1:
+                raise ValueError(f"{name} is a deterministic S in (0, 1], got {value}")
+            if value is not None and self.eval_every == 0:
+                raise ValueError(f"{name} is checked at the periodic evaluations: set --eval-every > 0")
         if self.ppo.decay_trigger is not None and self.eval_every == 0:
             raise ValueError(f"ppo.log_std_decay_{self.ppo.decay_trigger[0]} is checked at the periodic evaluations: "
                              "set --eval-every > 0")
+
+    @property
+    def stop_rule(self) -> str | None:
+        """The stopping rule in words, e.g. "det S >= 0.8, lifted S >= 0.5" (None: the whole budget)."""
+        parts = [f"{label} >= {value:g}" for label, value in (("det S", self.stop_at_success),
+                                                               ("lifted S", self.stop_at_lifted_success))
+                 if value is not None]
+        return ", ".join(parts) or None
 
     @property
     def clones_plans(self) -> bool:
@@ -334,7 +347,7 @@ class DistillConfig:
 
 # Keys that may change between a run and its resumption: extending the budget (or its stopping rule) is a
 # resume, and the physics thread count is a property of the machine, not of the results.
-RESUMABLE_KEYS = ("iterations", "stop_at_success", "myodex_version", "env.num_threads")
+RESUMABLE_KEYS = ("iterations", "stop_at_success", "stop_at_lifted_success", "myodex_version", "env.num_threads")
 
 
 def config_differences(stored: dict[str, Any], current: dict[str, Any]) -> list[str]:

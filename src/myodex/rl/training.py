@@ -44,7 +44,7 @@ class TrainResult:
     iteration: int
     wall_time_s: float
     final_metrics: list[dict[str, Any]]
-    stopped: bool = False  # ended by config.stop_at_success (possibly at the budget's last evaluation)
+    stopped: bool = False  # ended by config's stopping rule (possibly at the budget's last evaluation)
 
 
 def make_training_env(config: TrainConfig) -> VecNormalize:
@@ -464,7 +464,7 @@ def train(config: TrainConfig, run_dir: str | Path, progress: bool = True) -> Tr
             _checkpoint(session)
             _keep_best(session, evaluated_now)
         if stopped and bar is not None:
-            bar.write(f"stopped at iteration {iteration}: deterministic S reached stop_at_success {config.stop_at_success}")
+            bar.write(f"stopped at iteration {iteration}: reached {config.stop_rule}")
     if bar is not None:
         bar.close()
     session.env.close()
@@ -481,9 +481,16 @@ def _mean_deterministic_success(rows: list[dict[str, Any]]) -> float | None:
 
 
 def _reached_stop(config: TrainConfig, rows: list[dict[str, Any]]) -> bool:
-    """Whether one evaluation's rows (possibly none) reach ``config.stop_at_success``."""
-    success = _mean_deterministic_success(rows)
-    return config.stop_at_success is not None and success is not None and success >= config.stop_at_success
+    """Whether one evaluation's rows (possibly none) reach the stopping rule: ``config.stop_at_success`` on the
+    mean deterministic S and ``config.stop_at_lifted_success`` on the mean deterministic lifted S of the tasks
+    whose reference lifts (no such task: met); an unset threshold is no condition, both unset never stop."""
+    deterministic = [r for r in rows if r["mode"] == "deterministic"]
+    if config.stop_rule is None or not deterministic:
+        return False
+    lifted = [r["lifted_success"] for r in deterministic if np.isfinite(r["lifted_success"])]
+    return ((config.stop_at_success is None or float(np.mean([r["success"] for r in deterministic])) >= config.stop_at_success)
+            and (config.stop_at_lifted_success is None or not lifted
+                 or float(np.mean(lifted)) >= config.stop_at_lifted_success))
 
 
 class TrainingDiverged(ValueError):
