@@ -153,8 +153,10 @@ _GRASP_ARM_LED = _GRASP_ARM + ("arm_feedforward=velocity",)
 # frames (stamp-stamp1 8%, mug-drink3 52%); solved within the ranges, position first, on all of them
 # (benchmarks/arm_path_range.py).
 _GRASP_ARM_IN_RANGE = _GRASP_ARM + ("arm_path=in-range",)
-# And that in-range path led by the servos' lag: on 4 of 4 panel runs it solved (one per task), the two that the
-# unled carry did not (duck-lift's and cup-drink1's seed 1) among them (docs/learning.md, "Twenty-seventh session").
+# And that in-range path led by the servos' lag: it solves 7 of the 8 panel runs, the two that the unled carry did not
+# (duck-lift's and cup-drink1's seed 1) among them, not cup-drink1's seed 0 (docs/learning.md, "Twenty-seventh
+# session", "Twenty-eighth session"). At action 0 it trails the path 4-9x less than without the lead, and less than a
+# time-shifted path (the reference tau ahead) does, over the lowerings too.
 _GRASP_ARM_IN_RANGE_LED = _GRASP_ARM_IN_RANGE + ("arm_feedforward=velocity",)
 
 # The Adroit (position servos, no muscles, no demonstrated Adroit joints): the levers that need neither, on
@@ -281,13 +283,13 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
                                "(benchmarks/exploration_lift.py)", env=_LIGHT, ppo=_SDE),
 )}
 # The default recipe of each robot; a user's --recipe always wins. The MyoHand's is the best of the study
-# (docs/learning.md, "Twenty-fourth session", "Twenty-sixth session"): from scratch, one set of settings, on the
-# corrected object masses at a 4 ms step it solves 6 of the panel's 8 runs (two seeds each; det S >= 0.8 at 1.19M
-# samples on duck-lift, 1.80M / 1.76M on stamp-stamp1, 1.43M / 1.47M on mug-drink3, 2.25M on cup-drink1; not duck-lift's
-# and cup-drink1's seed 1), where 'shaped-grasp-arm-annealed' (the default before, the same recipe on the rigid carry)
-# solved 5 (not the mug with either seed, nor cup-drink1's seed 1). No Adroit recipe lifts yet, so the Adroit keeps
-# the paper's learner.
-DEFAULT_RECIPES = {"myohand": "shaped-grasp-arm-in-range", "adroit": "paper"}
+# (docs/learning.md, "Twenty-eighth session"): from scratch, one set of settings, on the corrected object masses at a
+# 4 ms step it solves 7 of the panel's 8 runs (two seeds each; det S >= 0.8 with lifted S >= 0.5 at 1.06M / 1.60M
+# samples on duck-lift, 1.31M / 1.27M on stamp-stamp1, 1.23M / 2.42M on mug-drink3, 1.80M on cup-drink1's seed 1; not
+# its seed 0), where 'shaped-grasp-arm-in-range' (the default before, the same without the lead) solved 6 (not
+# duck-lift's and cup-drink1's seed 1) and 'shaped-grasp-arm-annealed' (the rigid carry) 5. No Adroit recipe lifts
+# yet, so the Adroit keeps the paper's learner.
+DEFAULT_RECIPES = {"myohand": "shaped-grasp-arm-in-range-led", "adroit": "paper"}
 DEFAULT_RECIPE = DEFAULT_RECIPES["myohand"]
 
 
