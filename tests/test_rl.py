@@ -749,6 +749,7 @@ def test_typed_runs_resume_with_myodex_run_and_pin_the_prior(trained_run, tmp_pa
     assert main(["run", "ft", "--no-progress"]) == 0
     assert "3 iterations" in capsys.readouterr().out
     assert json.loads((tmp_path / "runs/ft/config.json").read_text())["init_from"] == pinned
+    store_job("ft", dataclasses.replace(job, iterations=3, stop_at_success=0.8, stop_at_lifted_success=0.5))  # a rule
     with pytest.raises(ConfigMismatchError, match="seed: run has 0, now 7"):
         store_job("ft", dataclasses.replace(job, seed=7))
     assert main(["run", str(tmp_path)]) == 2  # not a run directory: a clear error
