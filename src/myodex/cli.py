@@ -465,7 +465,8 @@ def build_parser() -> argparse.ArgumentParser:
                             "task's samples (task, default) or the run's (run)")
     train.set_defaults(func=_cmd_train)
 
-    finetune = sub.add_parser("finetune", help="single-task PPO starting from a prior (policy, value, normalisation)")
+    finetune = sub.add_parser("finetune", help="training that starts from a prior (policy, value, normalisation) on a task "
+                              "or a set")
     finetune.add_argument("--prior", required=True, help="checkpoint, a run directory for its latest, or a shipped policy's name")
     finetune.add_argument("--task", required=True, help="the task to fine-tune on (or a set or comma list: a "
                           "multi-task continuation of the prior)")

@@ -484,11 +484,11 @@ def _reached_stop(config: TrainConfig, rows: list[dict[str, Any]]) -> bool:
     """Whether one evaluation's rows (possibly none) reach the stopping rule: ``config.stop_at_success`` on the
     mean deterministic S and ``config.stop_at_lifted_success`` on the mean deterministic lifted S of the tasks
     whose reference lifts (no such task: met); an unset threshold is no condition, both unset never stop."""
-    deterministic = [r for r in rows if r["mode"] == "deterministic"]
-    if config.stop_rule is None or not deterministic:
+    success = _mean_deterministic_success(rows)
+    if success is None or (config.stop_at_success is None and config.stop_at_lifted_success is None):
         return False
-    lifted = [r["lifted_success"] for r in deterministic if np.isfinite(r["lifted_success"])]
-    return ((config.stop_at_success is None or float(np.mean([r["success"] for r in deterministic])) >= config.stop_at_success)
+    lifted = [r["lifted_success"] for r in rows if r["mode"] == "deterministic" and np.isfinite(r["lifted_success"])]
+    return ((config.stop_at_success is None or success >= config.stop_at_success)
             and (config.stop_at_lifted_success is None or not lifted
                  or float(np.mean(lifted)) >= config.stop_at_lifted_success))
 
