@@ -70,6 +70,25 @@ def test_config_round_trip_and_differences():
     assert config_differences(_tiny().to_dict(), changed) == ["ppo.batch_size", "seed"]  # iterations may grow
 
 
+def test_a_resume_may_add_milestone_checkpoints_but_not_drop_one(tmp_path):
+    """A long run's milestones (--checkpoint-at) follow the budget it is finally called at: a resume adds them, and
+    the added one is kept past pruning; dropping one is refused (pruning would delete its checkpoint)."""
+    train(_tiny(iterations=2, keep_checkpoints=1, checkpoint_at=(1,)), tmp_path, progress=False)
+    train(_tiny(iterations=4, keep_checkpoints=1, checkpoint_at=(1, 3)), tmp_path, progress=False)
+    run = RunDirectory(tmp_path)
+    kept = set(run.checkpoints())
+    assert {1, 3, 4} <= kept and kept - {1, 3, 4} <= {run.best()["iteration"]}  # 2 pruned unless it is the best
+    assert json.loads(run.config_path.read_text())["checkpoint_at"] == [1, 3]
+    with pytest.raises(ConfigMismatchError, match=r"checkpoint_at: run has \(1, 3\), now \(3,\)"):
+        train(_tiny(iterations=5, keep_checkpoints=1, checkpoint_at=(3,)), tmp_path, progress=False)
+    # the same rule for the job `myodex train` stores beside it (run.json)
+    from myodex.experiments.jobs import TrainJob, store_job
+    store_job(tmp_path, TrainJob(_tiny(checkpoint_at=(1,))))
+    store_job(tmp_path, TrainJob(_tiny(checkpoint_at=(1, 3))))
+    with pytest.raises(ConfigMismatchError, match="config.checkpoint_at"):
+        store_job(tmp_path, TrainJob(_tiny(checkpoint_at=(3,))))
+
+
 # ---------------------------------------------------------------------------- the run directory
 def test_run_directory_contract(trained_run):
     run = RunDirectory(trained_run)

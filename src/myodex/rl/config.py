@@ -348,12 +348,20 @@ class DistillConfig:
 # Keys that may change between a run and its resumption: extending the budget (or its stopping rule) is a
 # resume, and the physics thread count is a property of the machine, not of the results.
 RESUMABLE_KEYS = ("iterations", "stop_at_success", "stop_at_lifted_success", "myodex_version", "env.num_threads")
+# Lists a resume may add to but not drop from: more milestone checkpoints (--checkpoint-at) for the budget a long run
+# is finally called at change no result, while dropping one would let pruning delete its checkpoint.
+GROWABLE_KEYS = ("checkpoint_at",)
 
 
 def config_differences(stored: dict[str, Any], current: dict[str, Any]) -> list[str]:
     """Dotted keys whose values differ (JSON round trip first, so tuples compare equal to lists)."""
     a, b = _flatten(json.loads(json.dumps(stored))), _flatten(json.loads(json.dumps(current)))
-    return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k) and k not in RESUMABLE_KEYS)
+
+    def resumable(key: str) -> bool:
+        growable = key.rsplit(".", 1)[-1] in GROWABLE_KEYS  # also a job's "config.checkpoint_at"
+        return key in RESUMABLE_KEYS or (growable and set(a.get(key) or ()) <= set(b.get(key) or ()))
+
+    return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k) and not resumable(k))
 
 
 def describe_differences(stored: dict[str, Any], current: dict[str, Any], keys: list[str]) -> str:
