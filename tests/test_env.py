@@ -437,8 +437,29 @@ def test_v3_grasp_synthesis_keeps_the_arm_at_the_pregrasp_at_every_start_level(m
     finally:
         for cache in (grasp_synthesis.synthesised_grasp, grasp_starts):
             cache.cache_clear()
-    with pytest.raises(ValueError, match="'v3'"):
-        EnvConfig(grasp_synthesis="v4")
+    with pytest.raises(ValueError, match="'v4'"):
+        EnvConfig(grasp_synthesis="v5")
+
+
+def test_v4_grasp_synthesis_counts_an_undefined_surface_normal_as_no_opposition():
+    """v2's mouse-lift grasp puts the thumb 0.008 mm from the mouse, where MuJoCo's nearest points coincide and
+    give no normal: v2 scores that as perpendicular (cosine 0), v4 as a same-side pair, so its search leaves it."""
+    from myodex import physics
+    from myodex.env.grasp_synthesis import GraspCost, synthesised_grasp
+    from myodex.env.muscle_hold import robot_start
+    from myodex.robots import get_robot
+
+    task, config = get_task("mouse-lift"), EnvConfig()
+    model = physics.load_model(task.object, config.physics)
+    start = robot_start(task.name, config.physics, config.pregrasp)
+    v2_grasp, v2_parts = synthesised_grasp(task.name, config.physics, config.pregrasp, version="v2")
+    assert v2_parts["thumb_mm"] < 0.01 and v2_parts["thumb_finger_cosine"] == [0.0, 0.0]
+    costs = {v: GraspCost(model, start, model.body(task.object).id, get_robot("myohand"), v)(v2_grasp[:29])
+             for v in ("v2", "v4")}
+    assert costs["v4"][1]["thumb_finger_cosine"] == [1.0, 1.0]
+    assert costs["v4"][0] == pytest.approx(costs["v2"][0] + 1.0)  # (1 + 1) / 2 per finger instead of (1 + 0) / 2
+    v4_parts = synthesised_grasp(task.name, config.physics, config.pregrasp, version="v4")[1]
+    assert min(abs(v4_parts["thumb_mm"]), *map(abs, v4_parts["fingers_mm"].values())) > 0.01  # out of the hole
 
 
 def test_frontier_curriculum_moves_the_grasp_starts_toward_the_pregrasp_as_levels_are_mastered():

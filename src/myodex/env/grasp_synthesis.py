@@ -35,9 +35,13 @@ POSTURE_WEIGHT = 0.01  # per rad^2 from the start posture: among equal grasps, t
 # The v1/v2 grasps move the arm too (stamp-stamp1: 4.6 cm), so a start part of the way there displaces the arm from
 # the pre-grasp posture its action 0 holds: the servos then swing the hand back at the start, a motion the stamp
 # policy uses to tip the stamp into its hand and that no pre-grasp start has (docs/learning.md, "Eleventh
-# session"). docs/environment.md has the measurements.
-SYNTHESIS_VERSIONS = ("v1", "v2", "v3")
-NORMAL_VERSIONS = ("v2", "v3")  # opposition from surface normals, self-contacts, tendon limits
+# session"). "v4" (twenty-ninth): v2 with an undefined surface normal counted as no opposition. Where a digit is within
+# 0.01 mm of the object, MuJoCo's two nearest points coincide and give no normal; v2 then scored the pair as
+# perpendicular (cosine 0, half the cost of a same-side pair), a hole the search finds: v2's mouse-lift grasp has its
+# thumb 0.008 mm from the mouse and both cosines exactly 0. docs/environment.md has the measurements.
+SYNTHESIS_VERSIONS = ("v1", "v2", "v3", "v4")
+NORMAL_VERSIONS = ("v2", "v3", "v4")  # opposition from surface normals, self-contacts, tendon limits
+UNDEFINED_NORMAL_UNOPPOSED = ("v4",)  # an undefined normal scores as a same-side pair (cosine 1), not as 0
 HAND_ONLY_VERSIONS = ("v3",)  # the arm stays at the pre-grasp
 SEARCH = {"population": 96, "iterations": 30, "hand_std": 0.3, "translation_std": 0.02, "rotation_std": 0.1}
 
@@ -93,7 +97,8 @@ class GraspCost:
                 else:
                     centre = self.data.geom_xpos[thumb_piece]
                     u, v = thumb_point - centre, nearest[finger][1] - centre
-                opposition.append(float(u @ v / (np.linalg.norm(u) * np.linalg.norm(v) + 1e-9)))
+                undefined = self.version in UNDEFINED_NORMAL_UNOPPOSED and not (u.any() and v.any())
+                opposition.append(1.0 if undefined else float(u @ v / (np.linalg.norm(u) * np.linalg.norm(v) + 1e-9)))
                 cost += (1.0 + opposition[-1]) / 2
         penetration = sum(max(-self._distance(g, o) - SQUEEZE, 0.0) for g in self.hand_geoms for o in self.object_geoms)
         penetration += sum(max(-self._distance(g, o), 0.0) for g in self.hand_geoms for o in self.table_geoms)
