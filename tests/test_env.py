@@ -437,8 +437,8 @@ def test_v3_grasp_synthesis_keeps_the_arm_at_the_pregrasp_at_every_start_level(m
     finally:
         for cache in (grasp_synthesis.synthesised_grasp, grasp_starts):
             cache.cache_clear()
-    with pytest.raises(ValueError, match="'v4'"):
-        EnvConfig(grasp_synthesis="v5")
+    with pytest.raises(ValueError, match="'v5'"):
+        EnvConfig(grasp_synthesis="v6")
 
 
 def test_v4_grasp_synthesis_counts_an_undefined_surface_normal_as_no_opposition():
@@ -458,8 +458,24 @@ def test_v4_grasp_synthesis_counts_an_undefined_surface_normal_as_no_opposition(
              for v in ("v2", "v4")}
     assert costs["v4"][1]["thumb_finger_cosine"] == [1.0, 1.0]
     assert costs["v4"][0] == pytest.approx(costs["v2"][0] + 1.0)  # (1 + 1) / 2 per finger instead of (1 + 0) / 2
-    v4_parts = synthesised_grasp(task.name, config.physics, config.pregrasp, version="v4")[1]
+    v4_grasp, v4_parts = synthesised_grasp(task.name, config.physics, config.pregrasp, version="v4")
     assert min(abs(v4_parts["thumb_mm"]), *map(abs, v4_parts["fingers_mm"].values())) > 0.01  # out of the hole
+    # ... where no grasp it finds from seed 0 opposes: v5 searches on from seed 1 and keeps the opposed, cheaper grasp
+    assert sum(v4_parts["thumb_finger_cosine"]) > 0
+    v5_grasp, v5_parts = synthesised_grasp(task.name, config.physics, config.pregrasp, version="v5")
+    assert sum(v5_parts["thumb_finger_cosine"]) < -0.5 and v5_parts["cost"] < v4_parts["cost"] - 0.5
+    seed_1 = synthesised_grasp(task.name, config.physics, config.pregrasp, seed=1, version="v4")[0]
+    np.testing.assert_array_equal(v5_grasp, seed_1)
+
+
+def test_v5_grasp_synthesis_is_v4_wherever_the_first_grasp_opposes():
+    """The default recipe's runs before v5 (the panel, on v2 = v4 postures) stand: an opposed grasp is not searched again."""
+    from myodex.env.grasp_synthesis import synthesised_grasp
+
+    config = EnvConfig()
+    v4_grasp, v4_parts = synthesised_grasp("duck-lift", config.physics, config.pregrasp, version="v4")
+    assert sum(v4_parts["thumb_finger_cosine"]) < 0
+    np.testing.assert_array_equal(synthesised_grasp("duck-lift", config.physics, config.pregrasp, version="v5")[0], v4_grasp)
 
 
 def test_frontier_curriculum_moves_the_grasp_starts_toward_the_pregrasp_as_levels_are_mastered():

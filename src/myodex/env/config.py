@@ -128,9 +128,10 @@ class EnvConfig:
     grasp_target: Literal["demonstrated", "synthesised"] = "demonstrated"
     # The version of the grasp search (grasp_synthesis.SYNTHESIS_VERSIONS): "v1" (the default, so that runs from before
     # the option resume with the same starts), "v2" (opposition from surface normals, hand self-contacts, tendon limits)
-    # "v3" (v2 with the arm held at the pre-grasp: starts on the way there leave the arm where action 0 holds it) or "v4"
-    # (v2 with an undefined surface normal, a digit within 0.01 mm of the object, counted as no opposition)
-    grasp_synthesis: Literal["v1", "v2", "v3", "v4"] = "v1"
+    # "v3" (v2 with the arm held at the pre-grasp: starts on the way there leave the arm where action 0 holds it), "v4"
+    # (v2 with an undefined surface normal, a digit within 0.01 mm of the object, counted as no opposition) or "v5"
+    # (v4 searched again from other seeds while its grasp has no net thumb-finger opposition)
+    grasp_synthesis: Literal["v1", "v2", "v3", "v4", "v5"] = "v1"
     grasp_levels: int = 4  # grasp_init starts 1/n, 2/n, ..., all of the way to the grasp
     # How grasp_init picks a level: "uniform"; or "frontier", a reverse curriculum (Florensa et al. 2017):
     # most of those starts at the levels just below the lowest one the policy already lifts from, so the
@@ -202,8 +203,8 @@ class EnvConfig:
             raise ValueError("reference_init is a fraction of resets and must be in [0, 1]")
         if self.grasp_levels < 1:
             raise ValueError(f"grasp_levels is the number of start levels toward the grasp (>= 1), got {self.grasp_levels}")
-        if self.grasp_synthesis not in ("v1", "v2", "v3", "v4"):
-            raise ValueError(f"grasp_synthesis must be 'v1', 'v2', 'v3' or 'v4', got {self.grasp_synthesis!r}")
+        if self.grasp_synthesis not in ("v1", "v2", "v3", "v4", "v5"):
+            raise ValueError(f"grasp_synthesis must be 'v1', 'v2', 'v3', 'v4' or 'v5', got {self.grasp_synthesis!r}")
         if self.grasp_schedule not in ("uniform", "frontier"):
             raise ValueError(f"grasp_schedule must be 'uniform' or 'frontier', got {self.grasp_schedule!r}")
         if self.grasp_target not in ("demonstrated", "synthesised"):

@@ -38,10 +38,16 @@ POSTURE_WEIGHT = 0.01  # per rad^2 from the start posture: among equal grasps, t
 # session"). "v4" (twenty-ninth): v2 with an undefined surface normal counted as no opposition. Where a digit is within
 # 0.01 mm of the object, MuJoCo's two nearest points coincide and give no normal; v2 then scored the pair as
 # perpendicular (cosine 0, half the cost of a same-side pair), a hole the search finds: v2's mouse-lift grasp has its
-# thumb 0.008 mm from the mouse and both cosines exactly 0. docs/environment.md has the measurements.
-SYNTHESIS_VERSIONS = ("v1", "v2", "v3", "v4")
-NORMAL_VERSIONS = ("v2", "v3", "v4")  # opposition from surface normals, self-contacts, tendon limits
-UNDEFINED_NORMAL_UNOPPOSED = ("v4",)  # an undefined normal scores as a same-side pair (cosine 1), not as 0
+# thumb 0.008 mm from the mouse and both cosines exactly 0. "v5" (twenty-ninth): v4 searched again from other seeds
+# until the best grasp so far has net opposition (its two thumb-finger cosines sum below 0), RESTARTS searches at most,
+# the lowest cost kept: from seed 0 v4's mouse grasp has thumb and middle finger on the same side (cosines 0.82 /
+# -0.17), from seed 1 they oppose (-0.32 / -0.76). Where the first search's grasp is opposed, v5's is v4's exactly.
+# docs/environment.md has the measurements.
+SYNTHESIS_VERSIONS = ("v1", "v2", "v3", "v4", "v5")
+NORMAL_VERSIONS = ("v2", "v3", "v4", "v5")  # opposition from surface normals, self-contacts, tendon limits
+UNDEFINED_NORMAL_UNOPPOSED = ("v4", "v5")  # an undefined normal scores as a same-side pair (cosine 1), not as 0
+RESTART_VERSIONS = ("v5",)
+RESTARTS = 4  # searches at most, seeds seed, seed + 1, ...
 HAND_ONLY_VERSIONS = ("v3",)  # the arm stays at the pre-grasp
 SEARCH = {"population": 96, "iterations": 30, "hand_std": 0.3, "translation_std": 0.02, "rotation_std": 0.1}
 
@@ -141,7 +147,6 @@ def synthesised_grasp(task_name: str, physics, pregrasp: str, robot: str = "myoh
     v2 1.1-1.8x that (``benchmarks/grasp_synthesis_versions.py``)."""
     from myodex import physics as scene
     from myodex.env.muscle_hold import demonstrated_grasp, robot_start
-    from myodex.env.retarget import project_tendons
     from myodex.robots import get_robot
     from myodex.tasks import get_task
 
@@ -156,6 +161,23 @@ def synthesised_grasp(task_name: str, physics, pregrasp: str, robot: str = "myoh
         start[:NUM_ARM] = robot_start(task_name, physics, pregrasp, robot)[:NUM_ARM]
         start = repair_posture(model, start, slice(NUM_ARM, hand.robot_dofs), model.body(task.object).id, object_only=True)
     cost = GraspCost(model, start, model.body(task.object).id, hand, version)
+    searches = [_search(model, cost, start, hand, hand_only, version, seed)]
+    while version in RESTART_VERSIONS and len(searches) < RESTARTS and not _opposed(searches[0][1]):
+        searches.append(_search(model, cost, start, hand, hand_only, version, seed + len(searches)))
+        searches.sort(key=lambda found: found[1]["cost"])
+    return searches[0]
+
+
+def _opposed(parts: dict) -> bool:
+    """The thumb opposes the two fingers on balance (their surface-normal cosines sum below 0)."""
+    return bool(parts.get("thumb_finger_cosine")) and sum(parts["thumb_finger_cosine"]) < 0
+
+
+def _search(model: mujoco.MjModel, cost: GraspCost, start: np.ndarray, hand, hand_only: bool, version: str,
+            seed: int) -> tuple[np.ndarray, dict]:
+    """One cross-entropy search from ``start``: (nq,) posture and its cost parts."""
+    from myodex.env.retarget import project_tendons
+
     dofs = hand.robot_dofs
     low, high = model.jnt_range[:dofs].T
     std = np.full(dofs, SEARCH["hand_std"])

@@ -156,11 +156,12 @@ _GRASP_ARM_IN_RANGE = _GRASP_ARM + ("arm_path=in-range",)
 # And that in-range path led by the servos' lag: it solves 7 of the 8 panel runs, the two that the unled carry did not
 # (duck-lift's and cup-drink1's seed 1) among them, not cup-drink1's seed 0 (docs/learning.md, "Twenty-seventh
 # session", "Twenty-eighth session"). At action 0 it trails the path 4-9x less than without the lead, and less than a
-# time-shifted path (the reference tau ahead) does, over the lowerings too. Its grasps come from synthesis v4 (v2 with
-# its zero-normal hole closed): on the panel, train-play1 and banana-pass1 the two searches find the same postures
-# bit for bit, so the runs above stand; on 12 of the 18 other tasks tried v2's search passed through the hole (on
-# mouse-lift and wineglass-drink2 it ended in it; benchmarks/grasp_synthesis_versions.py) (docs/learning.md, "Twenty-ninth session").
-_GRASP_ARM_IN_RANGE_LED = _GRASP_ARM_IN_RANGE + ("arm_feedforward=velocity", "grasp_synthesis=v4")
+# time-shifted path (the reference tau ahead) does, over the lowerings too. Its grasps come from synthesis v5 (v2 with
+# its zero-normal hole closed, searched again where the grasp does not oppose): on the panel, train-play1, banana-pass1
+# and airplane-pass1 it finds v2's postures bit for bit, so the runs above stand; v2's search passed through the hole on
+# 12 of 18 other tasks tried and ended in it on mouse-lift and wineglass-drink2, where no grasp it found opposed
+# (docs/environment.md, grasp_synthesis).
+_GRASP_ARM_IN_RANGE_LED = _GRASP_ARM_IN_RANGE + ("arm_feedforward=velocity", "grasp_synthesis=v5")
 
 # The Adroit (position servos, no muscles, no demonstrated Adroit joints): the levers that need neither, on
 # shaped-harder's PPO updates: lifted-phase and broad tracking, no effort term, the lift curriculum, the grip
@@ -259,7 +260,7 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
                                         "joint ranges, the held object's position first, where the rigid carry "
                                         "leaves them", env=_GRASP_ARM_IN_RANGE, ppo=_REACH_PPO_ANNEALED),
     Recipe("shaped-grasp-arm-in-range-led", "'shaped-grasp-arm-in-range' with that in-range arm path led by the "
-                                            "shoulder servos' lag (velocity feed-forward), its grasps from synthesis v4",
+                                            "shoulder servos' lag (velocity feed-forward), its grasps from synthesis v5",
            env=_GRASP_ARM_IN_RANGE_LED, ppo=_REACH_PPO_ANNEALED),
     Recipe("adroit-shaped", "the Adroit with the levers that need no muscles or demonstrated joints: lifted-phase and "
                             "broad tracking, no effort, the lift curriculum, the grip term, restarts where it held "
