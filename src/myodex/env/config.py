@@ -7,6 +7,7 @@ from typing import Literal
 
 import numpy as np
 
+from myodex.env.grasp_synthesis import SYNTHESIS_VERSIONS
 from myodex.physics import PhysicsConfig
 from myodex.robots import DEFAULT_ROBOT, ROBOTS
 
@@ -203,8 +204,9 @@ class EnvConfig:
             raise ValueError("reference_init is a fraction of resets and must be in [0, 1]")
         if self.grasp_levels < 1:
             raise ValueError(f"grasp_levels is the number of start levels toward the grasp (>= 1), got {self.grasp_levels}")
-        if self.grasp_synthesis not in ("v1", "v2", "v3", "v4", "v5"):
-            raise ValueError(f"grasp_synthesis must be 'v1', 'v2', 'v3', 'v4' or 'v5', got {self.grasp_synthesis!r}")
+        if self.grasp_synthesis not in SYNTHESIS_VERSIONS:
+            raise ValueError(f"grasp_synthesis must be one of {', '.join(map(repr, SYNTHESIS_VERSIONS))}, "
+                             f"got {self.grasp_synthesis!r}")
         if self.grasp_schedule not in ("uniform", "frontier"):
             raise ValueError(f"grasp_schedule must be 'uniform' or 'frontier', got {self.grasp_schedule!r}")
         if self.grasp_target not in ("demonstrated", "synthesised"):

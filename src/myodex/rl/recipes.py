@@ -159,8 +159,8 @@ _GRASP_ARM_IN_RANGE = _GRASP_ARM + ("arm_path=in-range",)
 # time-shifted path (the reference tau ahead) does, over the lowerings too. Its grasps come from synthesis v5 (v2 with
 # its zero-normal hole closed, searched again where the grasp does not oppose): on the panel, train-play1, banana-pass1
 # and airplane-pass1 it finds v2's postures bit for bit, so the runs above stand; v2's search passed through the hole on
-# 12 of 18 other tasks tried and ended in it on mouse-lift and wineglass-drink2, where no grasp it found opposed
-# (docs/environment.md, grasp_synthesis).
+# 12 of 18 other tasks tried and ended in it on mouse-lift and wineglass-drink2, where v4's first search finds no
+# opposed grasp either (docs/environment.md, grasp_synthesis).
 _GRASP_ARM_IN_RANGE_LED = _GRASP_ARM_IN_RANGE + ("arm_feedforward=velocity", "grasp_synthesis=v5")
 
 # The Adroit (position servos, no muscles, no demonstrated Adroit joints): the levers that need neither, on

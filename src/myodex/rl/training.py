@@ -485,7 +485,7 @@ def _reached_stop(config: TrainConfig, rows: list[dict[str, Any]]) -> bool:
     mean deterministic S and ``config.stop_at_lifted_success`` on the mean deterministic lifted S of the tasks
     whose reference lifts (no such task: met); an unset threshold is no condition, both unset never stop."""
     success = _mean_deterministic_success(rows)
-    if success is None or (config.stop_at_success is None and config.stop_at_lifted_success is None):
+    if success is None or config.stop_rule is None:
         return False
     lifted = [r["lifted_success"] for r in rows if r["mode"] == "deterministic" and np.isfinite(r["lifted_success"])]
     return ((config.stop_at_success is None or success >= config.stop_at_success)
