@@ -286,6 +286,21 @@ def test_initial_policy_mean_is_the_pregrasp_hold(tmp_path):
     assert np.exp(model.policy.log_std.detach().numpy()) == pytest.approx(np.full(45, np.exp(-1.6)), rel=1e-6)
 
 
+def test_target_kl_stops_an_update_after_its_first_epoch_that_moves_too_far():
+    from myodex.rl.algorithms import build_model
+    from myodex.rl.training import make_training_env
+
+    epochs = {}
+    for target_kl in (None, 1e-12):
+        config = _tiny(iterations=1, ppo=dataclasses.replace(TINY_PPO, target_kl=target_kl))
+        model = build_model(make_training_env(config), config)
+        model.learn(total_timesteps=64, progress_bar=False)
+        epochs[target_kl] = model._n_updates
+    assert epochs == {None: TINY_PPO.n_epochs, 1e-12: 1}
+    with pytest.raises(ValueError, match="target_kl must be > 0"):
+        PPOConfig(target_kl=0.0)
+
+
 # ---------------------------------------------------------------------------- evaluation
 def test_evaluation_is_reproducible_and_modes_differ(trained_run):
     policy = TrainedPolicy.load(trained_run)

@@ -53,7 +53,7 @@ def build_model(env, config: TrainConfig):
             "MlpPolicy", env,
             learning_rate=ppo.learning_rate, n_steps=config.n_steps, batch_size=ppo.batch_size,
             n_epochs=ppo.n_epochs, gamma=ppo.gamma, gae_lambda=ppo.gae_lambda, clip_range=ppo.clip_range,
-            ent_coef=ppo.ent_coef, vf_coef=ppo.vf_coef, max_grad_norm=ppo.max_grad_norm,
+            ent_coef=ppo.ent_coef, vf_coef=ppo.vf_coef, max_grad_norm=ppo.max_grad_norm, target_kl=ppo.target_kl,
             use_sde=ppo.use_sde, sde_sample_freq=ppo.sde_sample_freq,
             policy_kwargs={
                 "net_arch": {"pi": list(ppo.policy_layers), "vf": list(ppo.value_layers)},

@@ -66,6 +66,10 @@ class PPOConfig:
     imitation_rate: float = 0.0
     imitation_decay: float = 0.95
     max_grad_norm: float = 0.5  # SB3 default, kept by TCDM
+    # KL control (SB3 ``target_kl``): an update's epochs stop at the first minibatch whose approximate KL from the
+    # rollout's policy exceeds 1.5 x this. None: every epoch runs (paper). Multi-task runs measured KL 0.2-1.25 per
+    # update where single-task ones were at 0.06-0.18 (docs/prior.md), clipping is then no longer a trust region.
+    target_kl: float | None = None
     normalize_observations: bool = True  # myosuite agents/sb3_job_script.py: VecNormalize(norm_obs=True)
     clip_observations: float = 10.0  # same source (clip_obs=10)
 
@@ -73,6 +77,8 @@ class PPOConfig:
         if self.final_log_std is not None and self.final_log_std > self.log_std_init:
             raise ValueError(f"final_log_std={self.final_log_std} must not exceed log_std_init={self.log_std_init}: "
                              "the schedule only shrinks exploration")
+        if self.target_kl is not None and not self.target_kl > 0:
+            raise ValueError(f"target_kl must be > 0 (or None: no KL limit), got {self.target_kl}")
         if self.log_std_decay_samples < 1 or self.log_std_decay_start < 0:
             raise ValueError("log_std_decay_samples must be >= 1 and log_std_decay_start >= 0")
         if self.decay_trigger is not None and self.final_log_std is None:
