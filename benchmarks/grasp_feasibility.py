@@ -6,9 +6,9 @@ object still rests, the object at rest, arm and hand at a grasp (``muscle_hold.g
 level): ``--starts grasp``, the demonstrated posture of that frame (clipped into the joint ranges,
 moved out of the object); ``synthesised``, the posture ``env/grasp_synthesis`` finds from it (thumb and
 two fingers on the object, opposite); ``pregrasp``, the paper's start at t = 0. Open-loop CEM
-(``myodex.rl.planning``'s scoring and knot parameterisation, the demonstrated shoulder as the start
-guess, +0.2 on the hand-closing muscles) then searches muscle and shoulder commands for the rest of the
-reference.
+(``myodex.rl.planning``'s scoring and knot parameterisation; the arm's start guess ``arm_guess``: the demonstrated
+shoulder, or 0 where the recipe's action 0 carries the arm; +0.2 on the hand-closing muscles) then searches muscle
+and shoulder commands for the rest of the reference, in the environment of ``--recipe``.
 
 Per row: S over the searched steps, S on the lifted frames, the highest lift, the steps off the table
 (table contact sensor), and for the best sequence, over the steps where the reference is lifted: the mean
@@ -17,7 +17,8 @@ the thumb on it, and the fraction with the object on the table (contact sensors)
 on the table is a push or a tip, not a grasp. Prints a table; writes JSON only where ``--out`` says.
 
     python benchmarks/grasp_feasibility.py [--tasks duck-lift,mug-drink3,stamp-stamp1,cup-drink1] \
-        [--starts grasp,synthesised,pregrasp] [--synthesis v1|v2] [--iterations 15] [--population 64]
+        [--starts grasp,synthesised,pregrasp] [--recipe shaped-reach] [--synthesis v1|...|v5] [--iterations 15] \
+        [--population 64]
 """
 
 from __future__ import annotations
@@ -31,11 +32,10 @@ import numpy as np
 
 from myodex.bench import write_record
 from myodex.env import TrackingBatch
-from myodex.env.config import EnvConfig
 from myodex.env.grasp_synthesis import SYNTHESIS_VERSIONS, synthesised_grasp
 from myodex.env.muscle_hold import demonstrated_grasp, grasp_starts, last_resting_frame
 from myodex.env.rollout import rollout
-from myodex.rl.planning import PlanConfig, cem_search, demonstrated_shoulder
+from myodex.rl.planning import PlanConfig, arm_guess, cem_search
 from myodex.rl.recipes import get_recipe
 from myodex.tasks import resolve_tasks
 
@@ -75,23 +75,23 @@ def grip_of(batch: TrackingBatch, actions: np.ndarray) -> dict:
             "lifted_steps_played": len(grip)}
 
 
-def search(task, start: str, config: PlanConfig, log, synthesis: str) -> dict:
-    env = get_recipe("shaped-reach").env_config().for_evaluation()
-    env = dataclasses.replace(env, num_threads=1)
-    synthesis = {}
+def search(task, start: str, config: PlanConfig, log, recipe: str, synthesis: str | None) -> dict:
+    env = get_recipe(recipe).env_config().for_evaluation()
+    env = dataclasses.replace(env, num_threads=1, grasp_synthesis=synthesis or env.grasp_synthesis)
+    found = {}  # the synthesised grasp's search record
     if start in ("grasp", "synthesised"):
         step = last_resting_frame(task)
         if start == "grasp":
             qpos = demonstrated_grasp(task.name, env.physics, env.pregrasp)
         else:
-            qpos = grasp_starts(task.name, env.physics, env.pregrasp, "synthesised", synthesis=synthesis)[-1]
-            synthesis = synthesised_grasp(task.name, env.physics, env.pregrasp, version=synthesis)[1]
+            qpos = grasp_starts(task.name, env.physics, env.pregrasp, "synthesised", synthesis=env.grasp_synthesis)[-1]
+            found = synthesised_grasp(task.name, env.physics, env.pregrasp, version=env.grasp_synthesis)[1]
         batch = GraspStartBatch([task] * config.population, env, config.seed, qpos, step)
     else:
         step = 0
         batch = TrackingBatch([task] * config.population, env, seed=config.seed)
     began = time.perf_counter()
-    score, actions, metrics = cem_search(batch, demonstrated_shoulder(batch, task)[step:], config, log,
+    score, actions, metrics = cem_search(batch, arm_guess(batch, task)[step:], config, log,
                                          f"  {task.name} from {start}:")
     horizon = len(actions)
     grip = grip_of(batch, actions)
@@ -101,7 +101,7 @@ def search(task, start: str, config: PlanConfig, log, synthesis: str) -> dict:
             "max_lift_cm": 100 * metrics["max_lift"], "steps_off_table": metrics["steps_off_table"],
             "episode_length": metrics["episode_length"], **grip, "score": score,
             "seconds": time.perf_counter() - began, "rollouts": config.iterations * config.population,
-            "synthesis": synthesis}
+            "synthesis": found}
 
 
 def main() -> None:
@@ -111,8 +111,12 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=PlanConfig.iterations)
     parser.add_argument("--population", type=int, default=PlanConfig.population)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--synthesis", default=EnvConfig.grasp_synthesis, choices=SYNTHESIS_VERSIONS,
-                        help="the version of the grasp search (EnvConfig.grasp_synthesis)")
+    parser.add_argument("--recipe", default="shaped-reach",
+                        help="whose environment (physics, step, action maps) the search runs in; the default keeps "
+                             "the numbers of the sessions that ran it, today's default recipe is "
+                             "shaped-grasp-arm-in-range-led")
+    parser.add_argument("--synthesis", default=None, choices=SYNTHESIS_VERSIONS,
+                        help="the version of the grasp search (EnvConfig.grasp_synthesis; default: the recipe's)")
     parser.add_argument("--quiet", action="store_true")
     parser.add_argument("--out", default=None, help="write the JSON record here (default: nowhere)")
     args = parser.parse_args()
@@ -127,13 +131,14 @@ def main() -> None:
               f"{'off table':>9s} {'grip':>5s} {'thumb':>5s} {'on table':>8s} {'min':>5s}")
     for task in resolve_tasks(args.tasks):
         for start in starts:
-            rows.append(search(task, start, config, log, args.synthesis))
+            rows.append(search(task, start, config, log, args.recipe, args.synthesis))
     print(header)
     for row in rows:
         print(f"{row['task']:14s} {row['start']:8s} {row['start_step']:9d} {row['success']:6.3f} "
               f"{row['lifted_success']:8.3f} {row['max_lift_cm']:7.1f}cm {row['steps_off_table']:9d} "
               f"{row['mean_grip']:5.2f} {row['thumb_fraction']:5.2f} {row['on_table_fraction']:8.2f} {row['seconds'] / 60:5.1f}")
-    write_record(args.out, {"plan_config": dataclasses.asdict(config), "synthesis": args.synthesis, "rows": rows})
+    write_record(args.out, {"plan_config": dataclasses.asdict(config), "recipe": args.recipe, "synthesis": args.synthesis,
+                            "rows": rows})
 
 
 if __name__ == "__main__":
