@@ -301,6 +301,36 @@ def test_target_kl_stops_an_update_after_its_first_epoch_that_moves_too_far():
         PPOConfig(target_kl=0.0)
 
 
+def test_a_resume_continues_the_grasp_curriculum_where_the_checkpoint_left_it(tmp_path):
+    from myodex.rl.training import _resume_or_build
+
+    env = EnvConfig(grasp_init=0.5, grasp_target="synthesised", grasp_levels=4, grasp_schedule="frontier")
+    config = _tiny(iterations=1, env=env)
+    train(config, tmp_path, progress=False)
+    run = RunDirectory(tmp_path)
+    path = run.latest_checkpoint()
+
+    def rewrite_curriculum(competence):
+        with zipfile.ZipFile(path) as zf:
+            entries = {name: zf.read(name) for name in zf.namelist()}
+        header = json.loads(entries["checkpoint.json"])
+        assert np.shape(header["grasp_curriculum"]) == (2, 4)  # tasks x levels, saved with the policy
+        header["grasp_curriculum"] = competence
+        entries["checkpoint.json"] = json.dumps(header).encode()
+        with zipfile.ZipFile(path, "w") as zf:
+            for name, data in entries.items():
+                zf.writestr(name, data)
+
+    mastered = [[0.0, 0.6, 0.9, 0.9], [0.0, 0.0, 0.2, 0.7]]
+    rewrite_curriculum(mastered)
+    batch = _resume_or_build(dataclasses.replace(config, iterations=2), run).env.venv.batch
+    assert batch.curriculum.competence.tolist() == mastered
+    assert batch.grasp_frontier() == {"mouse-lift": 0.5, "cylindersmall-lift": 1.0}  # levels 1/4..4/4: not the full grasp
+    rewrite_curriculum([[0.0] * 3] * 2)
+    with pytest.raises(CheckpointError, match="grasp curriculum of 2 tasks"):
+        _resume_or_build(dataclasses.replace(config, iterations=2), run)
+
+
 # ---------------------------------------------------------------------------- evaluation
 def test_evaluation_is_reproducible_and_modes_differ(trained_run):
     policy = TrainedPolicy.load(trained_run)

@@ -31,7 +31,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 from myodex.env.backend import default_thread_count
 from myodex.env.vec_env import MyoDexVecEnv, assign_tasks
 from myodex.rl.algorithms import build_model, is_off_policy, reset_log_std
-from myodex.rl.checkpoint import ObservationStats, read_checkpoint, save_checkpoint
+from myodex.rl.checkpoint import CheckpointError, ObservationStats, read_checkpoint, save_checkpoint
 from myodex.rl.config import PPOConfig, TrainConfig, log_std_ceiling, log_std_decay_start
 from myodex.rl.evaluation import EVAL_SEED_OFFSET, MODES, evaluate
 from myodex.rl.policy import TrainedPolicy
@@ -287,6 +287,11 @@ def _resume_or_build(config: TrainConfig, run: RunDirectory) -> _Session:
     if latest is not None:
         model, stats, header = read_checkpoint(latest, env=env)
         restore_observation_stats(env, stats)
+        if "grasp_curriculum" in header:  # checkpoints before it: the frontier starts again at the full grasp
+            try:
+                env.venv.batch.curriculum.restore(header["grasp_curriculum"])
+            except ValueError as error:
+                raise CheckpointError(f"{latest}: {error}") from None
         model.set_random_seed(config.seed + int(header["iteration"]))
         session = _Session(config, run, env, model, int(header["iteration"]), float(header["wall_time_s"]), True)
         if is_off_policy(config.algorithm):
@@ -371,6 +376,8 @@ def _checkpoint(session: _Session) -> None:
     config, iteration = session.config, session.iteration
     header = {"iteration": iteration, "samples": iteration * config.samples_per_iteration,
               "wall_time_s": round(session.wall(), 2), "config": config.to_dict()}
+    if config.env.grasp_schedule == "frontier":  # where the reverse curriculum stands, so a resume continues it
+        header["grasp_curriculum"] = session.env.venv.batch.curriculum.competence.tolist()
     save_checkpoint(session.run.checkpoint_path(iteration), session.model, observation_stats(session.env), header)
     if is_off_policy(config.algorithm) and config.off_policy.save_replay_buffer:
         _save_replay_buffer(session)
