@@ -327,7 +327,7 @@ def test_a_resume_continues_the_grasp_curriculum_where_the_checkpoint_left_it(tm
     assert batch.curriculum.competence.tolist() == mastered
     assert batch.grasp_frontier() == {"mouse-lift": 0.5, "cylindersmall-lift": 1.0}  # levels 1/4..4/4: not the full grasp
     rewrite_curriculum([[0.0] * 3] * 2)
-    with pytest.raises(CheckpointError, match="grasp curriculum of 2 tasks"):
+    with pytest.raises(CheckpointError, match=r"grasp curriculum of shape \(2, 3\).*does not fit this run's \(2, 4\)"):
         _resume_or_build(dataclasses.replace(config, iterations=2), run)
 
 

@@ -110,8 +110,8 @@ class GraspCurriculum:
         """Continue from a saved ``competence`` (tasks x levels, as a checkpoint stores it)."""
         values = np.asarray(competence, dtype=float)
         if values.shape != self.competence.shape:
-            raise ValueError(f"a grasp curriculum of {values.shape[0]} tasks x {values.shape[1:]} levels does not fit "
-                             f"this one's {self.competence.shape}")
+            raise ValueError(f"a saved grasp curriculum of shape {values.shape} (tasks x levels) does not fit this "
+                             f"run's {self.competence.shape}")
         self.competence[:] = values
 
     def frontier(self, task: int) -> int:

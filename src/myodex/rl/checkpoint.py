@@ -3,7 +3,8 @@ statistics and a JSON header, written atomically (``myodex.rl.policy.TrainedPoli
 
 Layout of ``iter_<N>.zip``::
 
-    checkpoint.json       format, iteration, samples, wall time, the run's TrainConfig as a dict
+    checkpoint.json       format, iteration, samples, wall time, the run's TrainConfig as a dict (and, with
+                          grasp_schedule='frontier', the grasp curriculum's competence: grasp_curriculum)
     model.zip             the algorithm's ``save`` (weights, optimizer state, hyperparameters; no replay buffer)
     observation_rms.npz   running mean / var / count used to normalise observations
 """
