@@ -13,14 +13,16 @@ length, S, highest lift), to see which tasks end early.
 from __future__ import annotations
 
 import argparse
-import csv
-from pathlib import Path
 
 import numpy as np
 
 from myodex.bench import write_record
 from myodex.env.config import EnvConfig
+from myodex.rl import RunDirectory
 from myodex.tasks import resolve_tasks
+
+LIFT_HEIGHT = EnvConfig().reward.lift_height  # where lifted_success starts counting (m)
+FAIL_DISTANCE = EnvConfig().object_fail_distance  # the evaluation's termination distance (m)
 
 
 def first_frame(mask: np.ndarray) -> int | None:
@@ -35,18 +37,16 @@ def pace(task) -> dict:
     travel = np.linalg.norm(position - position[0], axis=1)
     speed = np.linalg.norm(np.diff(position, axis=0), axis=1) / np.diff(reference.times)
     return {"task": task.name, "frames": len(reference.times),
-            "first_lifted_frame": first_frame(rise >= EnvConfig().reward.lift_height),
-            "first_far_frame": first_frame(travel > EnvConfig().object_fail_distance),
+            "first_lifted_frame": first_frame(rise >= LIFT_HEIGHT),
+            "first_far_frame": first_frame(travel > FAIL_DISTANCE),
             "peak_speed_m_s": float(speed.max())}
 
 
-def last_evaluation(run: Path) -> dict[str, dict]:
-    """Per task, the last deterministic evaluation row of a run's metrics.csv."""
-    rows = [r for r in csv.DictReader(open(run / "metrics.csv")) if r["mode"] == "deterministic"]
-    if not rows:
-        raise SystemExit(f"{run}/metrics.csv has no deterministic evaluation yet")
-    last = max(int(r["iteration"]) for r in rows)
-    return {r["task"]: r for r in rows if int(r["iteration"]) == last}
+def last_evaluation(run: RunDirectory) -> dict[str, dict]:
+    """Per task, the last deterministic evaluation row of a run (empty: none yet)."""
+    rows = [r for r in run.read_metrics() if r["mode"] == "deterministic"]
+    last = max((r["iteration"] for r in rows), default=None)
+    return {r["task"]: r for r in rows if r["iteration"] == last}
 
 
 def main() -> None:
@@ -55,11 +55,9 @@ def main() -> None:
     parser.add_argument("--run", default=None, help="a run directory whose last evaluation to join")
     parser.add_argument("--out", default=None, help="write the JSON record here (default: nowhere)")
     args = parser.parse_args()
-    evaluation = {}
-    if args.run:
-        if not (Path(args.run) / "metrics.csv").exists():
-            parser.error(f"--run {args.run}: no metrics.csv there (give a training run's directory)")
-        evaluation = last_evaluation(Path(args.run))
+    evaluation = last_evaluation(RunDirectory(args.run)) if args.run else {}
+    if args.run and not evaluation:
+        parser.error(f"--run {args.run}: no deterministic evaluation in its metrics.csv (give a training run's directory)")
     header = f"{'task':20s} | frames | 2 cm up at | 25 cm away at | peak speed"
     print(header + (" | run: episode length, S, highest lift" if evaluation else ""))
     rows = []
@@ -69,8 +67,7 @@ def main() -> None:
                 f"{str(row['first_far_frame']):>13s} | {row['peak_speed_m_s']:6.2f} m/s")
         if task.name in evaluation:
             r = evaluation[task.name]
-            row["run"] = {"episode_length": float(r["episode_length"]), "success": float(r["success"]),
-                          "max_lift_m": float(r["max_lift"])}
+            row["run"] = {"episode_length": r["episode_length"], "success": r["success"], "max_lift_m": r["max_lift"]}
             line += f" | {row['run']['episode_length']:4.0f}, {row['run']['success']:.2f}, {100 * row['run']['max_lift_m']:.0f} cm"
         rows.append(row)
         print(line, flush=True)

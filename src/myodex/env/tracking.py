@@ -99,9 +99,9 @@ class GraspCurriculum:
     the reference's lifted frames the object spent off the table; S over the solved threshold where the
     reference never lifts). The frontier is the lowest mastered level (none yet: the full grasp); most
     draws fall on it and the ``CURRICULUM_WINDOW`` - 1 levels below it, so the starts move toward the
-    pre-grasp as the policy learns to lift from farther away. Its competence is checkpointed with the policy
-    (``restore``): walked back down from the full grasp after every resume, the prior's frontier took 0.26-0.72M
-    samples per resume on the tasks that master it, 0.4-2M on the others."""
+    pre-grasp as the policy learns to lift from farther away. Its competence travels with each checkpoint
+    (``restore``), so a resume continues the frontier instead of walking it back down from the full grasp, which
+    cost the prior 0.26M to more than 2M samples per resume (docs/environment.md)."""
 
     def __init__(self, num_tasks: int, levels: int):
         self.competence = np.zeros((num_tasks, levels))
