@@ -301,6 +301,33 @@ def test_target_kl_stops_an_update_after_its_first_epoch_that_moves_too_far():
         PPOConfig(target_kl=0.0)
 
 
+def test_task_advantage_normalisation_gives_every_task_unit_scale_in_the_update():
+    from myodex.rl.algorithms import build_model, standardise_advantages_by_task
+    from myodex.rl.training import _TrainingMonitor, make_training_env
+
+    advantages = np.array([[30.0, -10.0, 0.3, 0.1], [-20.0, 40.0, -0.2, 0.0]])
+    standardise_advantages_by_task(advantages, ["a", "a", "b", "b"])
+    for columns in (advantages[:, :2], advantages[:, 2:]):
+        assert columns.mean() == pytest.approx(0.0, abs=1e-12) and columns.std() == pytest.approx(1.0)
+    constant = np.full((2, 2), 5.0)
+    standardise_advantages_by_task(constant, ["a", "a"])
+    assert np.all(constant == 0.0)
+
+    scales = {}
+    for mode in ("batch", "task"):  # the hook runs inside training, on the rollout the update then uses
+        config = _tiny(iterations=1, ppo=dataclasses.replace(TINY_PPO, advantage_normalization=mode))
+        env = make_training_env(config)
+        model = build_model(env, config)
+        model.learn(total_timesteps=64, callback=_TrainingMonitor(None, config), progress_bar=False)
+        tasks = np.array([task.name for task in env.venv.env_tasks])
+        advantages = model.rollout_buffer.advantages.reshape(len(tasks), -1).T  # SB3 flattened it env-major
+        scales[mode] = [advantages[:, tasks == name].std() for name in dict.fromkeys(tasks)]
+    assert scales["task"] == pytest.approx([1.0, 1.0])
+    assert scales["batch"] != pytest.approx([1.0, 1.0])
+    with pytest.raises(ValueError, match="advantage_normalization must be one of"):
+        PPOConfig(advantage_normalization="global")
+
+
 def test_a_resume_continues_the_grasp_curriculum_where_the_checkpoint_left_it(tmp_path):
     from myodex.rl.training import _resume_or_build
 

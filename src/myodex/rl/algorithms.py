@@ -9,7 +9,7 @@ algorithm the same way.
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 import torch
@@ -98,6 +98,18 @@ def reset_log_std(model, ppo: PPOConfig) -> None:
         model.policy.log_std.fill_(ppo.log_std_init)
         if ppo.arm_log_std_init is not None:
             model.policy.log_std[..., :NUM_ARM] = ppo.arm_log_std_init
+
+
+def standardise_advantages_by_task(advantages: np.ndarray, env_tasks: Sequence[str]) -> None:
+    """Standardise a PPO rollout's advantages (steps x envs, in place) over each task's envs to mean 0 and std 1
+    (``PPOConfig.advantage_normalization="task"``): a task whose returns the critic predicts badly no longer outweighs
+    the others in the update. A task whose advantages are all equal keeps them centred, unscaled."""
+    names = np.asarray(env_tasks)
+    for name in dict.fromkeys(env_tasks):
+        columns = advantages[:, names == name]
+        centred = columns - columns.mean()
+        std = centred.std()
+        advantages[:, names == name] = centred / std if std > 1e-8 else centred
 
 
 def action_distribution(name: str, model, observation: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:

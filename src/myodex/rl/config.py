@@ -70,6 +70,13 @@ class PPOConfig:
     # rollout's policy exceeds 1.5 x this. None: every epoch runs (paper). Multi-task runs measured KL 0.2-1.25 per
     # update where single-task ones were at 0.06-0.18 (docs/prior.md), clipping is then no longer a trust region.
     target_kl: float | None = None
+    # How advantages are standardised before the policy loss: "batch" (SB3, TCDM, the paper: over each minibatch) or
+    # "task" (first over each task's envs of the rollout, to mean 0 and std 1, then as "batch"), so that every task
+    # weighs the same in an update. In two rollouts of the myodex14 prior (iteration 4900) a task's advantage std ran
+    # from 3.0 (airplane-pass1) to 26.9 (wineglass-drink2): four tasks made 57 % of the summed |advantage|, the four
+    # that the default recipe solves alone (stamp-stamp1, mug-drink3, train-play1, airplane-pass1) 14 %
+    # (docs/learning.md, "Thirty-first session"). On one task the two are the same.
+    advantage_normalization: str = "batch"
     normalize_observations: bool = True  # myosuite agents/sb3_job_script.py: VecNormalize(norm_obs=True)
     clip_observations: float = 10.0  # same source (clip_obs=10)
 
@@ -100,6 +107,9 @@ class PPOConfig:
         if self.imitation_rate < 0 or not 0 < self.imitation_decay <= 1:
             raise ValueError(f"imitation_rate must be >= 0 and imitation_decay in (0, 1], got {self.imitation_rate} "
                              f"and {self.imitation_decay}")
+        if self.advantage_normalization not in ADVANTAGE_NORMALIZATIONS:
+            raise ValueError(f"advantage_normalization must be one of {list(ADVANTAGE_NORMALIZATIONS)}, "
+                             f"got {self.advantage_normalization!r}")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}")
         if self.samples_per_iteration % self.batch_size:
@@ -119,6 +129,7 @@ class PPOConfig:
 
 
 ACTIVATIONS = ("tanh", "relu", "elu")
+ADVANTAGE_NORMALIZATIONS = ("batch", "task")
 # The learners: on-policy PPO (the paper's), off-policy SAC (stable-baselines3), TQC and CrossQ (sb3-contrib).
 ALGORITHMS = ("ppo", "sac", "tqc", "crossq")
 SCHEDULE_UNITS = ("task", "run")

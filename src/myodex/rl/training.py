@@ -30,7 +30,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from myodex.env.backend import default_thread_count
 from myodex.env.vec_env import MyoDexVecEnv, assign_tasks
-from myodex.rl.algorithms import build_model, is_off_policy, reset_log_std
+from myodex.rl.algorithms import build_model, is_off_policy, reset_log_std, standardise_advantages_by_task
 from myodex.rl.checkpoint import CheckpointError, ObservationStats, read_checkpoint, save_checkpoint
 from myodex.rl.config import PPOConfig, TrainConfig, log_std_ceiling, log_std_decay_start
 from myodex.rl.evaluation import EVAL_SEED_OFFSET, MODES, evaluate
@@ -113,6 +113,10 @@ class _TrainingMonitor(BaseCallback):
         return True
 
     def _on_rollout_end(self) -> None:
+        if self.ppo.advantage_normalization == "task" and not is_off_policy(self.config.algorithm):
+            # SB3 computed the advantages just before this hook and standardises each minibatch after it
+            standardise_advantages_by_task(self.model.rollout_buffer.advantages,
+                                           [task.name for task in self.training_env.venv.env_tasks])
         everything = [m for ms in self.episodes.values() for m in ms]
         for task, ms in self.episodes.items():
             for key in ("success", "object_error", "orientation_error", "max_lift", "steps_off_table",
