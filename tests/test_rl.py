@@ -326,6 +326,8 @@ def test_task_advantage_normalisation_gives_every_task_unit_scale_in_the_update(
     assert scales["batch"] != pytest.approx([1.0, 1.0])
     with pytest.raises(ValueError, match="advantage_normalization must be one of"):
         PPOConfig(advantage_normalization="global")
+    with pytest.raises(ValueError, match="standardises PPO's advantages; sac has none"):
+        _tiny(algorithm="sac", ppo=dataclasses.replace(TINY_PPO, advantage_normalization="task"))
 
 
 def test_a_resume_continues_the_grasp_curriculum_where_the_checkpoint_left_it(tmp_path):

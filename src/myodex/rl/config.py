@@ -245,6 +245,8 @@ class TrainConfig:
         if self.algorithm != "ppo" and self.ppo.arm_log_std_init is not None:
             raise ValueError(f"ppo.arm_log_std_init sets PPO's initial shoulder noise; {self.algorithm} learns its "
                              "entropy (off_policy.ent_coef)")
+        if self.algorithm != "ppo" and self.ppo.advantage_normalization != "batch":
+            raise ValueError(f"ppo.advantage_normalization standardises PPO's advantages; {self.algorithm} has none")
         if self.algorithm != "ppo" and self.ppo.use_sde:
             raise ValueError(f"ppo.use_sde (gSDE exploration) is built for PPO here, not for {self.algorithm}")
         if self.ppo.imitation_rate > 0 and not self.clones_plans:

@@ -113,7 +113,7 @@ class _TrainingMonitor(BaseCallback):
         return True
 
     def _on_rollout_end(self) -> None:
-        if self.ppo.advantage_normalization == "task" and not is_off_policy(self.config.algorithm):
+        if self.ppo.advantage_normalization == "task":  # PPO's only (TrainConfig refuses it for the others)
             # SB3 computed the advantages just before this hook and standardises each minibatch after it
             standardise_advantages_by_task(self.model.rollout_buffer.advantages,
                                            [task.name for task in self.training_env.venv.env_tasks])
