@@ -3,7 +3,7 @@
 A multi-task run splits its envs between its tasks (``assign_tasks``: contiguous, counts differing by at most one), so
 a task's own samples are the run's samples times its share of the envs. For each task of ``RUN`` this prints its
 deterministic S (lifted S) at marks of its own samples in ``RUN`` and in the run ``--against`` names for it (a path
-with ``{task}`` in it, e.g. each task's single-task run), the own samples to each run's first solve (det S >=
+with ``{task}`` in it, e.g. each task's single-task run, or one run: another task set sharing some tasks), the own samples to each run's first solve (det S >=
 the run's ``solved_success`` with lifted S >= ``--lifted``) and their ratio, and each run's best. A fine-tuning
 against its scratch run is the one-task case.
 
@@ -61,13 +61,12 @@ def solved_success(run: Path) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run", help="the run directory to compare (multi-task, or a fine-tuning)")
-    parser.add_argument("--against", required=True, help="the other run of each task: a path with {task} in it")
+    parser.add_argument("--against", required=True,
+                        help="the other run of each task: a path with {task} in it, or one run for every shared task")
     parser.add_argument("--marks", default="0.2,0.3,0.4,0.5", help="own-sample marks, millions")
     parser.add_argument("--lifted", type=float, default=0.5, help="lifted S a solve also needs")
     parser.add_argument("--out", default=None, help="write the JSON record here (default: nowhere)")
     args = parser.parse_args()
-    if "{task}" not in args.against:
-        parser.error(f"--against {args.against!r} has no {{task}}: give a path such as 'runs/scratch-{{task}}-s0'")
     run = Path(args.run)
     if not (run / "config.json").exists():
         parser.error(f"{run}: no config.json; give a training run's directory")
@@ -79,10 +78,10 @@ def main() -> None:
     rows = []
     for task, points in mine.items():
         other_dir = Path(args.against.format(task=task))
-        if not (other_dir / "config.json").exists():
-            print(f"{task:20s} | no run at {other_dir}")
+        other = curves(other_dir).get(task) if (other_dir / "config.json").exists() else None
+        if not other:
+            print(f"{task:20s} | no evaluation of it in {other_dir}")
             continue
-        other = curves(other_dir)[task]
         cells = []
         for mark in marks:
             a, b = at(other, mark), at(points, mark)
