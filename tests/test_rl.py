@@ -501,6 +501,33 @@ def test_finetune_starts_from_the_prior(trained_run, tmp_path):
     assert json.loads((tmp_path / "config.json").read_text())["init_from"] == str(trained_run)
 
 
+def test_reset_action_mean_starts_the_tuned_policy_at_action_zero_on_the_prior_s_features(trained_run, tmp_path):
+    import dataclasses
+
+    import torch
+
+    from myodex.rl.algorithms import build_model
+    from myodex.rl.training import initialise_from_prior, make_training_env
+
+    config = dataclasses.replace(_tiny(iterations=1, eval_every=0), tasks="mouse-lift", init_from=str(trained_run),
+                                 reset_action_mean=True)
+    env = make_training_env(config)
+    model = build_model(env, config)
+    initialise_from_prior(model, env, config, tmp_path)
+    prior = TrainedPolicy.load(trained_run).model.policy.state_dict()
+    tuned = model.policy.state_dict()
+    observations = torch.randn(16, env.observation_space.shape[0])
+    with torch.no_grad():
+        mean = model.policy.get_distribution(observations).distribution.mean
+        prior_mean = TrainedPolicy.load(trained_run).model.policy.get_distribution(observations).distribution.mean
+    assert torch.count_nonzero(mean) == 0 and torch.count_nonzero(prior_mean) > 0  # action 0 everywhere, unlike the prior
+    for name in ("mlp_extractor.policy_net.0.weight", "mlp_extractor.value_net.0.weight", "value_net.weight", "log_std"):
+        torch.testing.assert_close(tuned[name], prior[name])  # features, critic and exploration are the prior's
+    with pytest.raises(ValueError, match="reset_action_mean zeroes a prior"):
+        dataclasses.replace(config, init_from=None)
+    env.close()
+
+
 def test_finetune_takes_one_task_or_a_set(trained_run):
     """The paper fine-tunes on one task; a set continues a prior on several (e.g. under another schedule)."""
     from myodex.experiments.jobs import FinetuneJob, finetune_config

@@ -225,7 +225,8 @@ def _cmd_finetune(args: argparse.Namespace) -> int:
 
     job = FinetuneJob(prior=relative_to_root(args.prior, args.run_dir), task=args.task, iterations=args.iterations,
                       samples=args.samples, recipe=args.recipe, env=tuple(args.env), ppo=tuple(args.ppo),
-                      off_policy=tuple(args.off_policy), reset_log_std=args.reset_log_std, **_run_options(args))
+                      off_policy=tuple(args.off_policy), reset_log_std=args.reset_log_std,
+                      reset_action_mean=args.reset_action_mean, **_run_options(args))
     return _run_job(job, args)
 
 
@@ -472,6 +473,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "multi-task continuation of the prior)")
     finetune.add_argument("--reset-log-std", action="store_true",
                           help="restart exploration at ppo.log_std_init (default: keep the prior's)")
+    finetune.add_argument("--reset-action-mean", action="store_true",
+                          help="zero the prior's action-mean layer: start at action 0 (the recipe's arm path and "
+                               "muscle hold) on the prior's features and value function")
     _training_options(finetune)
     finetune.add_argument("--recipe", help="training recipe (default: the prior's; `myodex recipes`)")
     finetune.set_defaults(func=_cmd_finetune)

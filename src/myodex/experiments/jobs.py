@@ -64,6 +64,7 @@ class FinetuneJob:
     ppo: tuple[str, ...] = ()
     off_policy: tuple[str, ...] = ()
     reset_log_std: bool = False
+    reset_action_mean: bool = False
     seed: int = _TRAIN_DEFAULTS["seed"]
     num_envs: int = _TRAIN_DEFAULTS["num_envs"]
     eval_every: int = _TRAIN_DEFAULTS["eval_every"]
@@ -98,7 +99,7 @@ class FinetuneJob:
             seed=self.seed, num_envs=self.num_envs, eval_every=self.eval_every, eval_episodes=self.eval_episodes,
             checkpoint_every=self.checkpoint_every, checkpoint_at=self.checkpoint_at, stop_at_success=self.stop_at_success,
             stop_at_lifted_success=self.stop_at_lifted_success,
-            reset_log_std=self.reset_log_std,
+            reset_log_std=self.reset_log_std, reset_action_mean=self.reset_action_mean,
             env=apply_overrides(stored.env, self.env), ppo=ppo, off_policy=apply_overrides(stored.off_policy, self.off_policy))
 
 
@@ -224,7 +225,7 @@ def finetune_config(job: FinetuneJob, root: str | Path = ".", pinned: str | None
         checkpoint_every=job.checkpoint_every, checkpoint_at=job.checkpoint_at, stop_at_success=job.stop_at_success,
         stop_at_lifted_success=job.stop_at_lifted_success,
         init_from=pinned or shipped_name_of(checkpoint) or os.path.relpath(Path(checkpoint).absolute(), Path(root).absolute()),
-        reset_log_std=job.reset_log_std, recipe=recipe, algorithm=algorithm, env=apply_overrides(env, job.env), ppo=ppo,
+        reset_log_std=job.reset_log_std, reset_action_mean=job.reset_action_mean, recipe=recipe, algorithm=algorithm, env=apply_overrides(env, job.env), ppo=ppo,
         off_policy=off_policy,
     )
 

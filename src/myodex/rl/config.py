@@ -210,6 +210,9 @@ class TrainConfig:
     stop_at_lifted_success: float | None = None
     init_from: str | None = None  # checkpoint to start from (fine-tuning), relative to the run root; None: from scratch
     reset_log_std: bool = False  # fine-tuning: restart exploration at ppo.log_std_init instead of the prior's
+    # Fine-tuning: zero the prior's action-mean layer, so the tuned policy starts at action 0 (the recipe's own start:
+    # the arm's path, the muscles' hold) on the prior's features and value function, not at the prior's actions.
+    reset_action_mean: bool = False
     # Plans (myodex plan, .npz) the new PPO policy is behaviour-cloned to before training, relative to the run root;
     # plan_demonstrations: without them, plan each task first (myodex.rl.planning, kept in RUN/plans) and clone those
     demonstrations: tuple[str, ...] = ()
@@ -252,6 +255,9 @@ class TrainConfig:
         if self.ppo.imitation_rate > 0 and not self.clones_plans:
             raise ValueError("ppo.imitation_rate pulls the policy toward demonstrations: give plans (--demonstrations "
                              "PLAN.npz) or a recipe that plans them (adroit-plan)")
+        if self.reset_action_mean and not self.init_from:
+            raise ValueError("reset_action_mean zeroes a prior's action-mean layer: give a prior (init_from, "
+                             "myodex finetune --prior), or leave it off (a new policy starts near action 0 anyway)")
         if self.clones_plans and (self.algorithm != "ppo" or self.init_from):
             raise ValueError("demonstrations warm-start a new PPO policy: not with an off-policy algorithm "
                              f"({self.algorithm}) or a prior (init_from)")

@@ -30,7 +30,8 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from myodex.env.backend import default_thread_count
 from myodex.env.vec_env import MyoDexVecEnv, assign_tasks
-from myodex.rl.algorithms import build_model, is_off_policy, reset_log_std, standardise_advantages_by_task
+from myodex.rl.algorithms import (build_model, is_off_policy, reset_log_std, standardise_advantages_by_task,
+                                  zero_action_mean)
 from myodex.rl.checkpoint import CheckpointError, ObservationStats, read_checkpoint, save_checkpoint
 from myodex.rl.config import PPOConfig, TrainConfig, log_std_ceiling, log_std_decay_start
 from myodex.rl.evaluation import EVAL_SEED_OFFSET, MODES, evaluate
@@ -161,6 +162,8 @@ def initialise_from_prior(model, env: VecNormalize, config: TrainConfig, run_roo
         if is_off_policy(config.algorithm):
             raise ValueError(f"reset_log_std is PPO's; {config.algorithm} learns its entropy")
         reset_log_std(model, config.ppo)
+    if config.reset_action_mean:
+        zero_action_mean(model)
 
 
 BC_STEPS = 2000  # full-batch Adam steps fitting the policy's mean to the plans' actions
