@@ -14,8 +14,8 @@ against its scratch run is the one-task case.
 from __future__ import annotations
 
 import argparse
-import json
 from collections import Counter
+from functools import cache
 from pathlib import Path
 
 from myodex.bench import write_record
@@ -24,22 +24,20 @@ from myodex.rl import RunDirectory
 from myodex.tasks import resolve_tasks
 
 
-def own_share(run: Path) -> dict[str, float]:
-    """Each task's fraction of the run's envs, hence of its samples."""
-    config = json.loads((run / "config.json").read_text())
+@cache
+def curves(run: Path) -> tuple[float, dict[str, list[tuple[float, float, float]]]]:
+    """The run's solved_success and, per task, the (own samples, det S, lifted S) of every deterministic evaluation,
+    in order; a task's own samples are the run's times its fraction of the envs."""
+    directory = RunDirectory(run)
+    config = directory.stored_config()
     counts = Counter(task.name for task in assign_tasks(resolve_tasks(config["tasks"]), config["num_envs"]))
-    return {name: count / config["num_envs"] for name, count in counts.items()}
-
-
-def curves(run: Path) -> dict[str, list[tuple[float, float, float]]]:
-    """Per task, the (own samples, det S, lifted S) of every deterministic evaluation, in order."""
-    share = own_share(run)
+    share = {name: count / config["num_envs"] for name, count in counts.items()}
     out: dict[str, list[tuple[float, float, float]]] = {}
-    for row in RunDirectory(run).read_metrics():
+    for row in directory.read_metrics():
         if row["mode"] == "deterministic" and row["task"] in share:
             out.setdefault(row["task"], []).append((row["samples"] * share[row["task"]], row["success"],
                                                      row["lifted_success"]))
-    return {task: sorted(points) for task, points in out.items()}
+    return config["env"]["solved_success"], {task: sorted(points) for task, points in out.items()}
 
 
 def at(points: list[tuple[float, float, float]], samples: float) -> tuple[float, float] | None:
@@ -54,8 +52,8 @@ def first_solve(points, solved: float, lifted: float) -> float | None:
     return next((s for s, success, lift in points if success >= solved and lift >= lifted), None)
 
 
-def solved_success(run: Path) -> float:
-    return json.loads((run / "config.json").read_text())["env"]["solved_success"]
+def cell(value: tuple[float, float] | None) -> str:
+    return f"{value[0]:.2f} ({value[1]:.2f})" if value else "-"
 
 
 def main() -> None:
@@ -71,24 +69,20 @@ def main() -> None:
     if not (run / "config.json").exists():
         parser.error(f"{run}: no config.json; give a training run's directory")
     marks = [float(m) * 1e6 for m in args.marks.split(",")]
-    mine = curves(run)
-    print(f"own samples to a solve: det S >= {solved_success(run)} with lifted S >= {args.lifted}; cells: "
+    solved, mine = curves(run)
+    print(f"own samples to a solve: det S >= {solved} with lifted S >= {args.lifted}; cells: "
           f"det S (lifted S), the other run | {run.name}")
     print(f"{'task':20s} | " + " | ".join(f"{m / 1e6:.2f}M" for m in marks) + " | solved at (other | this, ratio) | best")
     rows = []
     for task, points in mine.items():
         other_dir = Path(args.against.format(task=task))
-        other = curves(other_dir).get(task) if (other_dir / "config.json").exists() else None
+        other_solved, others = curves(other_dir) if (other_dir / "config.json").exists() else (None, {})
+        other = others.get(task)
         if not other:
             print(f"{task:20s} | no evaluation of it in {other_dir}")
             continue
-        cells = []
-        for mark in marks:
-            a, b = at(other, mark), at(points, mark)
-            cells.append(f"{a[0]:.2f} ({a[1]:.2f}) | {b[0]:.2f} ({b[1]:.2f})" if a and b else
-                         (f"{a[0]:.2f} ({a[1]:.2f}) | -" if a else "- | " + (f"{b[0]:.2f} ({b[1]:.2f})" if b else "-")))
-        solves = [first_solve(other, solved_success(other_dir), args.lifted),
-                  first_solve(points, solved_success(run), args.lifted)]
+        cells = [f"{cell(at(other, mark))} | {cell(at(points, mark))}" for mark in marks]
+        solves = [first_solve(other, other_solved, args.lifted), first_solve(points, solved, args.lifted)]
         ratio = f", {solves[1] / solves[0]:.2f}x" if all(solves) else ""
         solved_cell = " | ".join(f"{s / 1e6:.2f}M" if s else "not" for s in solves) + ratio
         bests = [max(other, key=lambda p: p[1]), max(points, key=lambda p: p[1])]

@@ -22,22 +22,20 @@ import torch
 from myodex.bench import write_record
 from myodex.rl.checkpoint import read_checkpoint
 from myodex.rl.config import TrainConfig
-from myodex.rl.training import make_training_env, restore_observation_stats
+from myodex.rl.training import make_training_env, restore_training_state
 
 
 def rollout_advantages(path: str, rollouts: int) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
     """The env columns' task names and the (steps x envs) advantages, returns and values of ``rollouts`` rollouts."""
     from stable_baselines3.common.callbacks import BaseCallback
 
-    _, _, header = read_checkpoint(path)
+    _, _, header = read_checkpoint(path)  # its config first: the env the model is then loaded onto
     config = TrainConfig.from_dict(header["config"])
     config = dataclasses.replace(config, env=dataclasses.replace(config.env, num_threads=1))
     env = make_training_env(config)
     model, stats, header = read_checkpoint(path, env=env)
-    restore_observation_stats(env, stats)
+    restore_training_state(env, stats, header, path)
     env.training = False  # the normaliser as the checkpoint left it
-    if "grasp_curriculum" in header:
-        env.venv.batch.curriculum.restore(header["grasp_curriculum"])
     grabbed: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
 
     class Grab(BaseCallback):

@@ -514,12 +514,12 @@ def test_reset_action_mean_starts_the_tuned_policy_at_action_zero_on_the_prior_s
     env = make_training_env(config)
     model = build_model(env, config)
     initialise_from_prior(model, env, config, tmp_path)
-    prior = TrainedPolicy.load(trained_run).model.policy.state_dict()
-    tuned = model.policy.state_dict()
+    prior_policy = TrainedPolicy.load(trained_run).model.policy
+    prior, tuned = prior_policy.state_dict(), model.policy.state_dict()
     observations = torch.randn(16, env.observation_space.shape[0])
     with torch.no_grad():
         mean = model.policy.get_distribution(observations).distribution.mean
-        prior_mean = TrainedPolicy.load(trained_run).model.policy.get_distribution(observations).distribution.mean
+        prior_mean = prior_policy.get_distribution(observations).distribution.mean
     assert torch.count_nonzero(mean) == 0 and torch.count_nonzero(prior_mean) > 0  # action 0 everywhere, unlike the prior
     for name in ("mlp_extractor.policy_net.0.weight", "mlp_extractor.value_net.0.weight", "value_net.weight", "log_std"):
         torch.testing.assert_close(tuned[name], prior[name])  # features, critic and exploration are the prior's

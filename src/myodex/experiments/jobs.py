@@ -225,8 +225,8 @@ def finetune_config(job: FinetuneJob, root: str | Path = ".", pinned: str | None
         checkpoint_every=job.checkpoint_every, checkpoint_at=job.checkpoint_at, stop_at_success=job.stop_at_success,
         stop_at_lifted_success=job.stop_at_lifted_success,
         init_from=pinned or shipped_name_of(checkpoint) or os.path.relpath(Path(checkpoint).absolute(), Path(root).absolute()),
-        reset_log_std=job.reset_log_std, reset_action_mean=job.reset_action_mean, recipe=recipe, algorithm=algorithm, env=apply_overrides(env, job.env), ppo=ppo,
-        off_policy=off_policy,
+        reset_log_std=job.reset_log_std, reset_action_mean=job.reset_action_mean, recipe=recipe, algorithm=algorithm,
+        env=apply_overrides(env, job.env), ppo=ppo, off_policy=off_policy,
     )
 
 

@@ -80,10 +80,11 @@ def build_model(env, config: TrainConfig):
 
 
 def zero_action_mean(model) -> None:
-    """Zero the layer that outputs the action mean, so the mean is exactly 0 at every input (residual policy
-    learning's start). With ``EnvConfig.action_plan`` action 0 plays the plan, and an open-loop plan is fragile: SB3's
-    small initial output (orthogonal init, gain 0.01: a few hundredths) cut the Adroit duck plan's S from 0.761 to
-    0.373. The gradients of the zeroed weights are not zero, so the mean still learns."""
+    """Zero the layer that outputs the action mean, so the mean is exactly 0 at every input, the env's action 0.
+    With ``EnvConfig.action_plan`` action 0 plays the plan (residual policy learning's start), and an open-loop plan
+    is fragile: SB3's small initial output (orthogonal init, gain 0.01: a few hundredths) cut the Adroit duck plan's
+    S from 0.761 to 0.373. A fine-tuning with ``TrainConfig.reset_action_mean`` starts there on a prior's features.
+    The gradients of the zeroed weights are not zero, so the mean still learns."""
     layer = model.policy.action_net if hasattr(model.policy, "action_net") else model.actor.mu
     with torch.no_grad():
         layer.weight.zero_()

@@ -64,6 +64,17 @@ def restore_observation_stats(env: VecNormalize, stats: ObservationStats) -> Non
     env.obs_rms.mean, env.obs_rms.var, env.obs_rms.count = stats.mean.copy(), stats.var.copy(), stats.count
 
 
+def restore_training_state(env: VecNormalize, stats: ObservationStats, header: dict, path: Path) -> None:
+    """What a checkpoint holds of the training env besides the model: the observation statistics and the grasp
+    curriculum (checkpoints before it have none: the frontier starts again at the full grasp)."""
+    restore_observation_stats(env, stats)
+    if "grasp_curriculum" in header:
+        try:
+            env.venv.batch.curriculum.restore(header["grasp_curriculum"])
+        except ValueError as error:
+            raise CheckpointError(f"{path}: {error}") from None
+
+
 class _TrainingMonitor(BaseCallback):
     """The exploration schedule and the lift curriculum (at the run's schedule position), the imitation term,
     the replay-buffer refill, per-task metrics of the training episodes to TensorBoard, and the progress bar
@@ -293,12 +304,7 @@ def _resume_or_build(config: TrainConfig, run: RunDirectory) -> _Session:
     latest = run.latest_checkpoint()
     if latest is not None:
         model, stats, header = read_checkpoint(latest, env=env)
-        restore_observation_stats(env, stats)
-        if "grasp_curriculum" in header:  # checkpoints before it: the frontier starts again at the full grasp
-            try:
-                env.venv.batch.curriculum.restore(header["grasp_curriculum"])
-            except ValueError as error:
-                raise CheckpointError(f"{latest}: {error}") from None
+        restore_training_state(env, stats, header, latest)
         model.set_random_seed(config.seed + int(header["iteration"]))
         session = _Session(config, run, env, model, int(header["iteration"]), float(header["wall_time_s"]), True)
         if is_off_policy(config.algorithm):
