@@ -67,6 +67,59 @@ def test_a_spec_trains_with_the_recipe_its_root_was_started_with(tmp_path, capsy
         plan_experiment("transfer", recipe="shapd")
 
 
+def test_an_existing_prior_and_teachers_replace_the_runs_that_would_train_them():
+    """--prior / --teachers: no prior and no myodex14 experts are trained; the fine-tunings start from the
+    given prior (no dependency), the student is distilled from the teachers; every expert and fine-tuning
+    gets the env overrides and the stop rule, every fine-tuning the plan's recipe and the action-mean reset."""
+    from myodex.experiments.specs import PlanOptions
+
+    options = PlanOptions(prior="myodex14", teachers=("../a", "../b"), env=("substeps=5",), stop_at_success=0.8,
+                          stop_at_lifted_success=0.5, reset_action_mean=True)
+    plan = plan_experiment("transfer", scale=0.02, tasks="mouse-lift,cup-pass1", options=options)
+    names = [r.name for r in plan.runs]
+    assert names == ["student-myodex14", "ft-myodex-mouse-lift", "expert-mouse-lift", "ft-student-mouse-lift",
+                     "ft-myodex-cup-pass1", "expert-cup-pass1", "ft-student-cup-pass1"]  # task by task
+    runs = {r.name: r for r in plan.runs}
+    assert runs["student-myodex14"].deps == () and runs["student-myodex14"].job.config.experts == ("../a", "../b")
+    myodex, student = runs["ft-myodex-cup-pass1"], runs["ft-student-cup-pass1"]
+    assert myodex.deps == () and myodex.job.prior == "myodex14" and student.deps == ("student-myodex14",)
+    for job in (myodex.job, student.job):
+        assert job.recipe == plan.recipe and job.env == ("substeps=5",) and job.reset_action_mean
+        assert (job.stop_at_success, job.stop_at_lifted_success) == (0.8, 0.5)
+    expert = runs["expert-cup-pass1"].job.config
+    assert expert.env.substeps == 5 and (expert.stop_at_success, expert.stop_at_lifted_success) == (0.8, 0.5)
+    assert list(plan.comparisons[0].learners) == ["expert", "student", "myodex"]  # the report's column order
+    zero = plan_experiment("zero-shot", tasks="mouse-lift", options=PlanOptions(prior="myodex14"))
+    assert [(r.name, r.deps, r.job.checkpoint) for r in zero.runs] == [("eval-prior-myodex14-zero-shot", (), "myodex14")]
+    with pytest.raises(ValueError, match="no myodex14 prior to replace.*--prior applies to transfer"):
+        plan_experiment("checkpoints", tasks="mouse-lift", options=PlanOptions(prior="myodex14"))
+    with pytest.raises(ValueError, match="no myodex14 teachers to replace.*--teachers applies to transfer, multitask"):
+        plan_experiment("zero-shot", tasks="mouse-lift", options=PlanOptions(teachers=("../a",)))
+
+
+def test_a_root_remembers_its_options(tmp_path, capsys):
+    """The options are stored in experiment.json and planned again by a command that gives none; a given
+    one replaces the stored one; a prior that does not exist is named."""
+    import dataclasses
+
+    from myodex.cli import _experiment_plan, build_parser, main
+    from myodex.experiments.runner import read_plan, write_manifest
+    from myodex.experiments.specs import PlanOptions
+
+    root = tmp_path / "transfer"
+    plan = plan_experiment("transfer", scale=0.01, tasks="mouse-lift",
+                           options=PlanOptions(prior="myodex14", env=("substeps=5",), stop_at_success=0.8))
+    write_manifest(root, plan)
+    assert read_plan(root).options == plan.options
+    assert main(["experiment", "status", "transfer", "--run-root", str(root), "--json"]) == 0
+    states = json.loads(capsys.readouterr().out)
+    assert "prior-myodex14" not in states and "ft-myodex-mouse-lift" in states
+    args = build_parser().parse_args(["experiment", "status", "transfer", "--run-root", str(root), "--stop-at-success", "0.9"])
+    assert _experiment_plan(args)[1].options == dataclasses.replace(plan.options, stop_at_success=0.9)
+    assert main(["experiment", "status", "transfer", "--run-root", str(root), "--prior", str(tmp_path / "nope.zip")]) == 2
+    assert "--prior " + str(tmp_path / "nope.zip") + ": no such checkpoint" in capsys.readouterr().err
+
+
 def test_unknown_spec_suggests_names():
     with pytest.raises(UnknownTaskError, match="transfer"):
         plan_experiment("transfr")
@@ -163,6 +216,30 @@ def test_an_interrupted_run_is_pending_again(tmp_path):
     assert run_status(tmp_path, run) == "running"
     (tmp_path / "r" / "status.json").write_text(json.dumps({**status, "pid": 2**22 + 12345}))
     assert run_status(tmp_path, run) == "pending"
+
+
+def test_a_killed_runner_stops_its_runs_at_their_checkpoints(tmp_path):
+    """`kill` of the runner alone (a cluster's preemption): its runs get SIGTERM too, save their checkpoints
+    and end, and the runner exits without a traceback; the runs are pending again, to resume."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    root = tmp_path / "smoke"
+    command = [sys.executable, "-m", "myodex", "experiment", "run", "smoke", "--scale", "40", "--run-root", str(root),
+               "--workers", "2"]
+    runner = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(root.glob("*/config.json"))) < 2:  # both workers' trainings started
+        time.sleep(0.1)
+    runner.send_signal(signal.SIGTERM)
+    _, err = runner.communicate(timeout=60)
+    assert runner.returncode == 143 and "Traceback" not in err, err
+    logs = [d.read_text() for d in root.glob("*/log.txt")]
+    assert len(logs) == 2 and all("myodex: terminated (SIGTERM)" in log and "Traceback" not in log for log in logs)
+    plan = plan_experiment("smoke", scale=40)
+    assert {run_status(root, r) for r in plan.runs} == {"pending"}
 
 
 def test_a_launcher_error_fails_that_run_with_its_message(tmp_path, monkeypatch):

@@ -103,3 +103,20 @@ def test_finetuning_from_a_shipped_name_records_the_name(tmp_path):
     config = json.loads((run_dir / "config.json").read_text())
     assert config["init_from"] == SHIPPED and config["tasks"] == "mouse-lift" and config["recipe"] == "annealed"
     assert (run_dir / "checkpoints" / "iter_1.zip").is_file()
+
+
+def test_the_shipped_myodex14_prior_is_the_multi_task_policy_on_its_14_tasks():
+    """The prior the transfer experiment fine-tunes (docs/prior.md): the default recipe's 5M-sample run on
+    myodex14 at its 4 ms step, acting on a myodex14 environment's observations."""
+    from myodex.env import MyoDexVecEnv
+    from myodex.rl.recipes import DEFAULT_RECIPE
+    from myodex.tasks import resolve_tasks
+
+    policy = myodex.load_prior("myodex14")
+    assert policy.iteration == 1221 and policy.header["samples"] == 1221 * 4096
+    assert policy.train_config.recipe == DEFAULT_RECIPE and policy.train_config.env.substeps == 5
+    assert policy.header["config"]["task_names"] == [t.name for t in resolve_tasks("myodex14")]
+    env = MyoDexVecEnv(resolve_tasks("cup-drink1"), policy.train_config.env)
+    action = policy.act(env.reset(), True, np.random.default_rng(0))
+    env.close()
+    assert action.shape == (1, 45) and np.all(np.isfinite(action))

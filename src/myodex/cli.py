@@ -267,20 +267,38 @@ def _run_options(args: argparse.Namespace) -> dict:
 
 def _experiment_plan(args: argparse.Namespace):
     from myodex.experiments.runner import RECIPE_OF_OLDER_ROOTS, read_manifest
-    from myodex.experiments.specs import plan_experiment
+    from myodex.experiments.specs import PlanOptions, plan_experiment
 
     root = Path(args.run_root or f"runs/{args.spec}")
     scale, tasks, recipe = args.scale, args.tasks, args.recipe
-    if scale is None or tasks is None or recipe is None:  # the values this root was started with, else the defaults
-        try:
-            manifest = read_manifest(root)
-            if manifest["spec"] == args.spec:
-                scale = manifest["scale"] if scale is None else scale
-                tasks = ",".join(manifest["tasks"]) if tasks is None else tasks
-                recipe = manifest.get("recipe", RECIPE_OF_OLDER_ROOTS) if recipe is None else recipe
-        except FileNotFoundError:
-            pass
-    return root, plan_experiment(args.spec, scale, tasks, recipe)
+    given = {"prior": args.prior and _root_relative(args.prior, root, "--prior"),
+             "teachers": args.teachers and tuple(_root_relative(t, root, "--teachers") for t in args.teachers.split(",")),
+             "env": args.env and tuple(args.env), "stop_at_success": args.stop_at_success,
+             "stop_at_lifted_success": args.stop_at_lifted_success, "reset_action_mean": args.reset_action_mean}
+    stored: dict = {}
+    try:  # the values this root was started with, else the defaults
+        manifest = read_manifest(root)
+        if manifest["spec"] == args.spec:
+            scale = manifest["scale"] if scale is None else scale
+            tasks = ",".join(manifest["tasks"]) if tasks is None else tasks
+            recipe = manifest.get("recipe", RECIPE_OF_OLDER_ROOTS) if recipe is None else recipe
+            stored = manifest.get("options", {})
+    except FileNotFoundError:
+        pass
+    options = PlanOptions.from_dict({**stored, **{k: v for k, v in given.items() if v is not None}})
+    return root, plan_experiment(args.spec, scale, tasks, recipe, options)
+
+
+def _root_relative(path: str, root: Path, flag: str) -> str:
+    """A checkpoint the user named (relative to the current directory), relative to the run root."""
+    from myodex.experiments.jobs import relative_to_root
+    from myodex.experiments.runner import MANIFEST
+    from myodex.rl.priors import is_shipped_name
+
+    if not (is_shipped_name(path) or Path(path).exists()):
+        raise ValueError(f"{flag} {path}: no such checkpoint or run directory, and no shipped policy of that name "
+                         "(`myodex priors` lists them)")
+    return relative_to_root(path, root / MANIFEST)  # relative to the directory that holds the manifest
 
 
 def _cmd_experiment_run(args: argparse.Namespace) -> int:
@@ -538,8 +556,19 @@ def build_parser() -> argparse.ArgumentParser:
         command.add_argument("--run-root", help="directory of the spec's runs (default: runs/SPEC)")
         command.add_argument("--scale", type=float, help="fraction of the paper's budget (default: the root's, else 0.01; smoke: 1)")
         command.add_argument("--tasks", help="replace the spec's task list (task, set or comma list)")
-        command.add_argument("--recipe", help="training recipe of its experts and priors (default: the root's, else "
+        command.add_argument("--recipe", help="recipe of its experts, priors and fine-tunings (default: the root's, else "
                                               "the default recipe; paper-myosuite: the paper's exact setup)")
+        # The options below are remembered by the root like --scale; each one given replaces the root's.
+        command.add_argument("--prior", help="an existing myodex14 prior (checkpoint, run directory or shipped name) "
+                                             "instead of training one")
+        command.add_argument("--teachers", help="comma list of existing experts (run directories or checkpoints) to "
+                                                "distil the myodex14 student from, instead of training 14")
+        command.add_argument("--env", action="append", metavar="KEY=VALUE",
+                             help="EnvConfig override of every train and fine-tune run (repeatable), e.g. substeps=5")
+        command.add_argument("--stop-at-success", type=float, help="experts and fine-tunings stop at this deterministic success")
+        command.add_argument("--stop-at-lifted-success", type=float, help="... and this success while the object is lifted")
+        command.add_argument("--reset-action-mean", action="store_true", default=None,
+                             help="fine-tunings start at action 0 on their source's features")
         if name == "run":
             command.add_argument("--workers", type=int, default=1, help="runs at once (each gets cores / workers threads)")
             command.add_argument("--ray-address", help="run on Ray: a cluster address, or 'local' to start Ray here")

@@ -51,8 +51,9 @@ def _comparison_section(root: Path, plan: Plan, comparison: Comparison, out: Pat
     lines = [f"## {comparison.section}", "",
              f"Fine-tuning budget: {budget} iterations per task (paper: {PAPER_FINETUNE}); "
              f"tasks: {len(plan.tasks)}. Success is the deterministic evaluation at the last iteration; "
-             f"iterations to solve: first evaluation with success >= {SOLVED_AT}.", ""]
-    header = "| learner | solved | success | iterations to solve |"
+             f"iterations to solve: first evaluation with success >= {SOLVED_AT}, samples to solve: those iterations' "
+             f"samples ({plan.budget['samples_per_iteration']} per iteration).", ""]
+    header = "| learner | solved | success | iterations to solve | samples to solve (M) |"
     if comparison.paper:
         header += " paper: solved | paper: success | paper: iterations to solve |"
     lines += [header, "|" + "---|" * (header.count("|") - 1)]
@@ -64,8 +65,9 @@ def _comparison_section(root: Path, plan: Plan, comparison: Comparison, out: Pat
         solve = [iterations_to_solve(c) for c in done.values()]
         solved = [s for s in solve if s is not None]
         finals[learner] = final
+        samples = [s * plan.budget["samples_per_iteration"] / 1e6 for s in solved]
         row = (f"| {learner} | {len(solved)}/{len(done)} ({100 * len(solved) / max(len(done), 1):.0f}%) | "
-               f"{_mean_std(final)} | {_mean_std(solved, '{:.0f}')} |")
+               f"{_mean_std(final)} | {_mean_std(solved, '{:.0f}')} | {_mean_std(samples)} |")
         if comparison.paper:
             paper = comparison.paper.get(learner, {})
             row += f" {paper.get('solved', '—')} | {paper.get('success', '—')} | {paper.get('iterations_to_solve', '—')} |"
@@ -225,6 +227,8 @@ def write_report(root: str | Path, out: str | Path) -> Path:
              f"{plan.budget['samples_per_iteration']} samples, {plan.budget['samples_per_expert']:,} samples per expert "
              f"for the student. "
              f"{len(plan.runs) - len(missing)}/{len(plan.runs)} runs done.", ""]
+    if plan.options.describe():
+        lines += [f"Options of this root: {plan.options.describe()}.", ""]
     if missing:
         lines += ["Not done (their cells show —): " + ", ".join(f"{n} ({states[n]})" for n in missing), ""]
     for k, comparison in enumerate(plan.comparisons, 1):

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Callable
 
 from myodex.experiments.jobs import job_from_dict, job_to_dict, store_job
-from myodex.experiments.specs import Comparison, Evaluation, Plan, Run
+from myodex.experiments.specs import Comparison, Evaluation, Plan, PlanOptions, Run
 from myodex.system import usable_cores, write_atomic
 
 MANIFEST = "experiment.json"
@@ -55,7 +55,8 @@ def write_manifest(root: Path, plan: Plan) -> None:
     """The whole plan (every run's typed job, the comparisons and evaluations), so the report reads
     what was run instead of planning it again."""
     root.mkdir(parents=True, exist_ok=True)
-    data = {"spec": plan.spec, "scale": plan.scale, "tasks": plan.tasks, "recipe": plan.recipe, "budget": plan.budget,
+    data = {"spec": plan.spec, "scale": plan.scale, "tasks": plan.tasks, "recipe": plan.recipe,
+            "options": asdict(plan.options), "budget": plan.budget,
             "runs": [{"name": r.name, "deps": list(r.deps), **job_to_dict(r.job)} for r in plan.runs],
             "comparisons": [asdict(c) for c in plan.comparisons], "evaluations": [asdict(e) for e in plan.evaluations]}
     write_atomic(root / MANIFEST, json.dumps(data, indent=1).encode())
@@ -78,7 +79,7 @@ def read_plan(root: Path) -> Plan:
     comparisons = [Comparison(**c) for c in data.get("comparisons", [])]
     evaluations = [Evaluation(**e) for e in data.get("evaluations", [])]
     return Plan(data["spec"], data["scale"], data["tasks"], runs, comparisons, evaluations, data["budget"],
-                data.get("recipe", RECIPE_OF_OLDER_ROOTS))
+                data.get("recipe", RECIPE_OF_OLDER_ROOTS), PlanOptions.from_dict(data.get("options", {})))
 
 
 def execute(root: Path, run: Run, threads: int) -> int:
@@ -91,8 +92,27 @@ def execute(root: Path, run: Run, threads: int) -> int:
     with open(directory / "log.txt", "a") as log:
         log.write(f"\n[{_node_name()}] $ {' '.join(command)}\n")
         log.flush()
-        return subprocess.run(command, cwd=root, stdout=log, stderr=subprocess.STDOUT, env=env,
-                              preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None).returncode
+        child = subprocess.Popen(command, cwd=root, stdout=log, stderr=subprocess.STDOUT, env=env,
+                                 preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
+        _CHILDREN.add(child)
+        try:
+            return child.wait()
+        finally:
+            _CHILDREN.discard(child)
+
+
+_CHILDREN: set[subprocess.Popen] = set()  # this process's running runs
+
+
+def _stop_children(grace_s: float = 2.0) -> None:
+    """The runner was interrupted: end its runs as a Ctrl-C ends a training (each saves its checkpoint).
+    A terminal's Ctrl-C reached them already; a ``kill`` of the runner alone did not, so after ``grace_s``
+    the ones still running get SIGTERM."""
+    deadline = time.monotonic() + grace_s
+    while _CHILDREN and time.monotonic() < deadline:
+        time.sleep(0.1)
+    for child in list(_CHILDREN):
+        child.send_signal(signal.SIGTERM)
 
 
 def _node_name() -> str:
@@ -133,32 +153,42 @@ def run_plan(plan: Plan, root: str | Path, workers: int = 1, ray_address: str | 
         f"{workers} worker(s){' on Ray' if ray_address else ''}")
     running: dict = {}
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        while pending or running:
-            for run in list(pending):
-                if any(states[d] in ("failed", "blocked") for d in run.deps):
-                    states[run.name] = "blocked"
-                    pending.remove(run)
-                    log(f"blocked  {run.name} (a dependency failed)")
-                elif all(states[d] == "done" for d in run.deps) and len(running) < workers:
-                    pending.remove(run)
-                    states[run.name] = "running"
-                    _write_status(root, run, "running")
-                    log(f"start    {run.name} ({run.job.kind})")
-                    running[pool.submit(_timed, launch, run)] = run
-            if not running:
-                break
-            finished, _ = wait(running, return_when=FIRST_COMPLETED)
-            for future in finished:
-                run = running.pop(future)
-                code, seconds, launch_error = future.result()
-                states[run.name] = "done" if code == 0 else "failed"
-                _write_status(root, run, states[run.name], returncode=code, seconds=round(seconds, 1))
-                if code == 0:
-                    log(f"done     {run.name} ({seconds:.0f} s)")
-                else:
-                    detail = f"launcher error: {launch_error}" if launch_error else _tail(root / run.name / "log.txt")
-                    log(f"FAILED   {run.name} (exit {code}); log: {root / run.name / 'log.txt'}\n{detail}")
+        try:
+            _schedule(root, pending, running, states, pool, launch, workers, log)
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the runs stop at their checkpoints, the pool waits for them
+            _stop_children()
+            raise
     return states
+
+
+def _schedule(root: Path, pending: list[Run], running: dict, states: dict[str, str], pool: ThreadPoolExecutor,
+              launch, workers: int, log: Callable[[str], None]) -> None:
+    """Start every run whose dependencies are done while a worker is free, until none is left."""
+    while pending or running:
+        for run in list(pending):
+            if any(states[d] in ("failed", "blocked") for d in run.deps):
+                states[run.name] = "blocked"
+                pending.remove(run)
+                log(f"blocked  {run.name} (a dependency failed)")
+            elif all(states[d] == "done" for d in run.deps) and len(running) < workers:
+                pending.remove(run)
+                states[run.name] = "running"
+                _write_status(root, run, "running")
+                log(f"start    {run.name} ({run.job.kind})")
+                running[pool.submit(_timed, launch, run)] = run
+        if not running:
+            break
+        finished, _ = wait(running, return_when=FIRST_COMPLETED)
+        for future in finished:
+            run = running.pop(future)
+            code, seconds, launch_error = future.result()
+            states[run.name] = "done" if code == 0 else "failed"
+            _write_status(root, run, states[run.name], returncode=code, seconds=round(seconds, 1))
+            if code == 0:
+                log(f"done     {run.name} ({seconds:.0f} s)")
+            else:
+                detail = f"launcher error: {launch_error}" if launch_error else _tail(root / run.name / "log.txt")
+                log(f"FAILED   {run.name} (exit {code}); log: {root / run.name / 'log.txt'}\n{detail}")
 
 
 def _timed(launch, run: Run) -> tuple[int, float, str | None]:

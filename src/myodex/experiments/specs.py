@@ -62,6 +62,35 @@ class Evaluation:
     noise_mm: float = 0.0
 
 
+@dataclass(frozen=True)
+class PlanOptions:
+    """What a run root changes in its spec's runs, recorded in experiment.json so that later commands on
+    the root plan the same runs. Paths are relative to the run root (a shipped policy's name stays a name)."""
+
+    prior: str | None = None  # an existing myodex14 prior (checkpoint, run directory or shipped name), not trained here
+    teachers: tuple[str, ...] = ()  # existing experts the myodex14 student is distilled from, instead of training 14
+    env: tuple[str, ...] = ()  # EnvConfig overrides (KEY=VALUE) of every train and fine-tune run, e.g. substeps=5
+    stop_at_success: float | None = None  # experts and fine-tunings end at this deterministic success ...
+    stop_at_lifted_success: float | None = None  # ... and (if set) this success while the object is lifted
+    reset_action_mean: bool = False  # fine-tunings start at action 0 on their source's features (--reset-action-mean)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "PlanOptions":
+        return cls(**{**data, "teachers": tuple(data.get("teachers", ())), "env": tuple(data.get("env", ()))})
+
+    def describe(self) -> str:
+        """One sentence for the report (empty: the spec as planned)."""
+        parts = [f"prior `{self.prior}` (not trained here)" if self.prior else "",
+                 f"student distilled from {len(self.teachers)} existing experts ({', '.join(f'`{t}`' for t in self.teachers)})"
+                 if self.teachers else "",
+                 f"env overrides {', '.join(self.env)}" if self.env else "",
+                 f"experts and fine-tunings stop at deterministic success {self.stop_at_success:g}"
+                 + (f" with lifted success {self.stop_at_lifted_success:g}" if self.stop_at_lifted_success is not None else "")
+                 + " (their final success is the one they stopped at)" if self.stop_at_success is not None else "",
+                 "fine-tunings start with the action mean reset (--reset-action-mean)" if self.reset_action_mean else ""]
+        return "; ".join(p for p in parts if p)
+
+
 @dataclass
 class Plan:
     spec: str
@@ -71,7 +100,8 @@ class Plan:
     comparisons: list[Comparison] = field(default_factory=list)
     evaluations: list[Evaluation] = field(default_factory=list)
     budget: dict[str, int] = field(default_factory=dict)
-    recipe: str = DEFAULT_RECIPE  # the training recipe of every train run (fine-tunings keep their prior's)
+    recipe: str = DEFAULT_RECIPE  # the recipe of every train and fine-tune run
+    options: PlanOptions = field(default_factory=PlanOptions)
 
     def add(self, run: Run) -> str:
         if run.name not in {r.name for r in self.runs}:
@@ -86,35 +116,53 @@ class _Builder:
         self.plan, self.spec = plan, spec
         self.pretrain, self.finetune, self.samples = pretrain, finetune, samples
         self.eval_every = max(1, finetune // 25)
+        self.options = plan.options
+        self.stop = dict(stop_at_success=self.options.stop_at_success,
+                         stop_at_lifted_success=self.options.stop_at_lifted_success)
+        self.external: dict[str, str] = {}  # a source that is no run of the plan -> the run name it stands for
 
-    def _train(self, tasks: str, iterations: int, every: int, checkpoint_at: tuple[int, ...] = ()) -> TrainJob:
+    def _train(self, tasks: str, iterations: int, every: int, checkpoint_at: tuple[int, ...] = (), **stop) -> TrainJob:
         return TrainJob(get_recipe(self.plan.recipe).train_config(
-            tasks, iterations=iterations, ppo=self.spec.ppo, eval_every=every, checkpoint_every=every,
-            checkpoint_at=checkpoint_at, **self.spec.run_options))
+            tasks, iterations=iterations, env=self.options.env, ppo=self.spec.ppo, eval_every=every,
+            checkpoint_every=every, checkpoint_at=checkpoint_at, **stop, **self.spec.run_options))
+
+    def _deps(self, source: str) -> tuple[str, ...]:
+        return () if source in self.external else (source,)
 
     def expert(self, task: str) -> str:
-        return self.plan.add(Run(f"expert-{task}", self._train(task, self.finetune, self.eval_every)))
+        return self.plan.add(Run(f"expert-{task}", self._train(task, self.finetune, self.eval_every, **self.stop)))
 
     def prior(self, task_set: str, iterations: int | None = None, keep: tuple[int, ...] = (), suffix: str = "") -> str:
+        """The prior's run name, or ``PlanOptions.prior`` for the myodex14 prior at the spec's own budget."""
+        name = f"prior-{task_set.replace(',', '+')}{suffix}"
+        if self.options.prior and task_set == "myodex14" and iterations is None and not suffix:
+            self.external[self.options.prior] = name
+            return self.options.prior
         iterations = iterations or self.pretrain
         job = self._train(task_set, iterations, max(1, iterations // 25), keep)
-        return self.plan.add(Run(f"prior-{task_set.replace(',', '+')}{suffix}", job))
+        return self.plan.add(Run(name, job))
 
     def student(self, task_set: str) -> str:
-        experts = tuple(self.expert(t.name) for t in resolve_tasks(task_set))
+        """Distilled from experts trained here, or from ``PlanOptions.teachers`` for the myodex14 student."""
+        if self.options.teachers and task_set == "myodex14":
+            experts, deps = self.options.teachers, ()
+        else:
+            experts = deps = tuple(self.expert(t.name) for t in resolve_tasks(task_set))
         job = DistillJob(DistillConfig(experts=experts, samples_per_expert=self.samples))
-        return self.plan.add(Run(f"student-{task_set.replace(',', '+')}", job, experts))
+        return self.plan.add(Run(f"student-{task_set.replace(',', '+')}", job, deps))
 
-    def finetune_from(self, learner: str, source_run: str, task: str, checkpoint: str | None = None) -> str:
-        prior = f"{source_run}/checkpoints/{checkpoint}" if checkpoint else source_run
-        job = FinetuneJob(prior=prior, task=task, iterations=self.finetune, ppo=self.spec.ppo, eval_every=self.eval_every,
-                          checkpoint_every=self.eval_every, **self.spec.run_options)
-        return self.plan.add(Run(f"ft-{learner}-{task}", job, (source_run,)))
+    def finetune_from(self, learner: str, source: str, task: str, checkpoint: str | None = None) -> str:
+        prior = f"{source}/checkpoints/{checkpoint}" if checkpoint else source
+        job = FinetuneJob(prior=prior, task=task, iterations=self.finetune, recipe=self.plan.recipe, env=self.options.env,
+                          ppo=self.spec.ppo, reset_action_mean=self.options.reset_action_mean,
+                          eval_every=self.eval_every, checkpoint_every=self.eval_every, **self.stop, **self.spec.run_options)
+        return self.plan.add(Run(f"ft-{learner}-{task}", job, self._deps(source)))
 
-    def evaluate(self, section: str, label: str, source_run: str, tasks: str, noise_mm: float = 0.0) -> None:
-        name = f"eval-{source_run}-{section}" + (f"-noise{noise_mm:g}" if section == "robustness" else "")
-        job = EvalJob(checkpoint=source_run, tasks=tasks, obs_noise_mm=noise_mm, out=f"{name}/eval.json")
-        self.plan.add(Run(name, job, (source_run,)))
+    def evaluate(self, section: str, label: str, source: str, tasks: str, noise_mm: float = 0.0) -> None:
+        name = (f"eval-{self.external.get(source, source)}-{section}"
+                + (f"-noise{noise_mm:g}" if section == "robustness" else ""))
+        job = EvalJob(checkpoint=source, tasks=tasks, obs_noise_mm=noise_mm, out=f"{name}/eval.json")
+        self.plan.add(Run(name, job, self._deps(source)))
         self.plan.evaluations.append(Evaluation(section, label, name, noise_mm))
 
 
@@ -125,11 +173,12 @@ def _scaled(paper: int, scale: float) -> int:
 def _three_learners(b: _Builder, pretrain_tasks: str, tasks: list[str]) -> str:
     """Expert from scratch vs fine-tuned student vs fine-tuned prior on ``tasks``; returns the prior."""
     prior, student = b.prior(pretrain_tasks), b.student(pretrain_tasks)
-    b.plan.comparisons.append(Comparison("transfer", {
-        "expert": {t: b.expert(t) for t in tasks},
-        "student": {t: b.finetune_from("student", student, t) for t in tasks},
-        "myodex": {t: b.finetune_from("myodex", prior, t) for t in tasks},
-    }, paper=PAPER_TRANSFER))
+    learners: dict[str, dict[str, str]] = {"expert": {}, "student": {}, "myodex": {}}
+    for t in tasks:  # run task by task, so that a root run part of the way has every learner on its first tasks
+        learners["myodex"][t] = b.finetune_from("myodex", prior, t)
+        learners["expert"][t] = b.expert(t)
+        learners["student"][t] = b.finetune_from("student", student, t)
+    b.plan.comparisons.append(Comparison("transfer", learners, paper=PAPER_TRANSFER))
     return prior
 
 
@@ -225,10 +274,11 @@ def _diversity_heldout() -> list[str]:
 
 
 def plan_experiment(spec_name: str, scale: float | None = None, tasks: str | None = None,
-                    recipe: str | None = None) -> Plan:
+                    recipe: str | None = None, options: PlanOptions | None = None) -> Plan:
     """Expand a spec at ``scale`` x the paper's budget (default: the spec's, 0.01 for the paper's
-    experiments); ``tasks`` replaces its default task list; ``recipe`` trains its experts, priors and students'
-    teachers (default ``DEFAULT_RECIPE``; ``paper-myosuite`` is the paper's exact setup)."""
+    experiments); ``tasks`` replaces its default task list; ``recipe`` trains and fine-tunes every learner
+    (default ``DEFAULT_RECIPE``; ``paper-myosuite`` is the paper's exact setup); ``options`` (an existing
+    prior or teachers, env overrides, a stop rule) changes its runs."""
     if spec_name not in SPECS:
         import difflib
 
@@ -246,7 +296,7 @@ def plan_experiment(spec_name: str, scale: float | None = None, tasks: str | Non
     else:
         names = [t.name for t in resolve_tasks(spec.default_tasks)]
     effective = scale * spec.base_scale
-    plan = Plan(spec_name, scale, names)
+    plan = Plan(spec_name, scale, names, options=options or PlanOptions())
     if recipe is not None:
         plan.recipe = get_recipe(recipe).name
     builder = _Builder(plan, spec, _scaled(PAPER_PRETRAIN, effective), _scaled(PAPER_FINETUNE, effective),
@@ -255,4 +305,9 @@ def plan_experiment(spec_name: str, scale: float | None = None, tasks: str | Non
     plan.budget = {"pretrain_iterations": builder.pretrain, "finetune_iterations": builder.finetune,
                    "samples_per_expert": builder.samples, "samples_per_iteration": spi}
     spec.build(builder, names)
+    distilled_here = any(r.name == "student-myodex14" and not r.deps for r in plan.runs)
+    for flag, given, used, specs in (("--prior", plan.options.prior, builder.external, "transfer, multitask, zero-shot, robustness"),
+                                     ("--teachers", plan.options.teachers, distilled_here, "transfer, multitask")):
+        if given and not used:
+            raise ValueError(f"spec {spec_name!r} has no myodex14 {flag.lstrip('-')} to replace ({flag} applies to {specs})")
     return plan
