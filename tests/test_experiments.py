@@ -133,6 +133,39 @@ def test_iterations_to_solve_is_the_first_evaluation_at_0_8():
     assert iterations_to_solve(rows[:3]) is None
 
 
+def test_the_report_summarises_finished_runs_and_holds_a_stopped_run_s_last_success(tmp_path):
+    """A run stopped at its stop rule is done: it counts as solved at the evaluation that solved it, and its
+    curve holds that success; a run still going shows in the per-task table, not in the summary."""
+    from myodex.experiments.report import _value_at
+    from myodex.experiments.runner import write_manifest
+    from myodex.rl.run_dir import RunDirectory
+
+    def rows(task, successes):
+        return [{"iteration": 10 * k, "samples": 40960 * k, "task": task, "mode": "deterministic", "success": value,
+                 "object_error": 0.01, "orientation_error": 0.1, "solved": value >= 0.8, "return": 0.0,
+                 "episode_length": 100, "episodes": 1, "wall_time_s": float(k)} for k, value in enumerate(successes)]
+
+    curves = {"stopped": rows("mouse-lift", [0.2, 0.5, 0.9]), "running": rows("duck-lift", [0.1, 0.3, 0.4, 0.6, 0.7])}
+    for name, curve in curves.items():
+        (tmp_path / name).mkdir()
+        RunDirectory(tmp_path / name).append_metrics(curve)
+        (tmp_path / name / "status.json").write_text(json.dumps({"state": "done" if name == "stopped" else "running",
+                                                                 "host": socket.gethostname(), "pid": os.getpid()}))
+    plan = Plan("transfer", 0.01, ["mouse-lift", "duck-lift"], runs=[Run(n, _tiny_train_job()) for n in curves],
+                budget={"pretrain_iterations": 125, "finetune_iterations": 125, "samples_per_expert": 10000,
+                        "samples_per_iteration": 4096})
+    from myodex.experiments.specs import Comparison
+
+    plan.comparisons.append(Comparison("transfer", {"myodex": {"mouse-lift": "stopped", "duck-lift": "running"}}))
+    write_manifest(tmp_path, plan)
+    text = write_report(tmp_path, tmp_path / "report").read_text()
+    assert "| myodex | 1/1 (100%) | 0.90 ± 0.00 | 20 ± 0 | 0.08 ± 0.00 |" in text  # iteration 20 = 81,920 samples
+    assert "| mouse-lift | 0.50 | 0.90 | 0.90 | 20 |" in text and "| duck-lift | 0.30 | 0.40 | 0.60 | — |" in text  # S@10/20/30
+    assert _value_at(curves["stopped"], 40, "success", finished=True) == 0.9  # held past its stop
+    assert _value_at(curves["running"], 50, "success", finished=False) is None  # not there yet
+    assert _value_at(curves["running"], 5, "success", finished=False) == 0.1
+
+
 def _check_smoke(root, tmp_path):
     plan = plan_experiment("smoke")
     assert set(plan_status(root, plan).values()) == {"done"}

@@ -42,7 +42,17 @@ def _success_at(curve: list[dict[str, Any]], iteration: int) -> float | None:
     return before[-1]["success"] if before else None
 
 
-def _comparison_section(root: Path, plan: Plan, comparison: Comparison, out: Path, figure_index: int) -> list[str]:
+def _value_at(curve: list[dict[str, Any]], iteration: int, key: str, finished: bool) -> float | None:
+    """``key`` at the last evaluation up to ``iteration``; None before the first, or past the end of a run
+    that has not finished."""
+    before = [r for r in curve if r["iteration"] <= iteration]
+    if not before or (not finished and curve[-1]["iteration"] < iteration):
+        return None
+    return before[-1][key]
+
+
+def _comparison_section(root: Path, plan: Plan, comparison: Comparison, states: dict[str, str], out: Path,
+                        figure_index: int) -> list[str]:
     import matplotlib.pyplot as plt
 
     budget = plan.budget["finetune_iterations"]
@@ -50,7 +60,8 @@ def _comparison_section(root: Path, plan: Plan, comparison: Comparison, out: Pat
     milestones = sorted({max(1, round(m * scale)) for m in PAPER_MILESTONES})
     lines = [f"## {comparison.section}", "",
              f"Fine-tuning budget: {budget} iterations per task (paper: {PAPER_FINETUNE}); "
-             f"tasks: {len(plan.tasks)}. Success is the deterministic evaluation at the last iteration; "
+             f"tasks: {len(plan.tasks)}. The summary counts the finished runs (solved: of those); the per-task table "
+             f"shows every run so far. Success is the deterministic evaluation at the last iteration; "
              f"iterations to solve: first evaluation with success >= {SOLVED_AT}, samples to solve: those iterations' "
              f"samples ({plan.budget['samples_per_iteration']} per iteration).", ""]
     header = "| learner | solved | success | iterations to solve | samples to solve (M) |"
@@ -60,7 +71,7 @@ def _comparison_section(root: Path, plan: Plan, comparison: Comparison, out: Pat
     curves = {learner: {task: _curve(root, run) for task, run in runs.items()} for learner, runs in comparison.learners.items()}
     finals: dict[str, list[float]] = {}
     for learner, by_task in curves.items():
-        done = {t: c for t, c in by_task.items() if c}
+        done = {t: c for t, c in by_task.items() if c and states[comparison.learners[learner][t]] == "done"}
         final = [c[-1]["success"] for c in done.values()]
         solve = [iterations_to_solve(c) for c in done.values()]
         solved = [s for s in solve if s is not None]
@@ -90,16 +101,20 @@ def _comparison_section(root: Path, plan: Plan, comparison: Comparison, out: Pat
             cells.append("—" if its is None else str(its))
         lines.append(f"| {task} | " + " | ".join(cells) + " |")
     lines.append("")
-    # Figure: mean +- std over tasks of success and object error, per learner.
+    # Figure: mean +- std over tasks of success and object error, per learner. A finished run holds its last
+    # evaluation to the end (one stopped at its stop rule keeps the success it stopped at); a running one
+    # counts up to where it is.
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for learner, by_task in curves.items():
-        done = [c for c in by_task.values() if c]
-        if not done:
+        started = {t: c for t, c in by_task.items() if c}
+        if not started:
             continue
-        iterations = sorted(set.intersection(*({r["iteration"] for r in c} for c in done)))
+        iterations = sorted({r["iteration"] for c in started.values() for r in c})
+        finished = {t: states[comparison.learners[learner][t]] == "done" for t in started}
         for ax, key, scale_y in ((axes[0], "success", 1.0), (axes[1], "object_error", 100.0)):
-            values = np.array([[next(r[key] for r in c if r["iteration"] == it) for it in iterations] for c in done]) * scale_y
-            mean, std = values.mean(axis=0), values.std(axis=0)
+            columns = [[_value_at(c, it, key, finished[t]) for t, c in started.items()] for it in iterations]
+            values = [np.array([v for v in column if v is not None]) * scale_y for column in columns]
+            mean, std = np.array([v.mean() for v in values]), np.array([v.std() for v in values])
             ax.plot(iterations, mean, label=learner)
             ax.fill_between(iterations, mean - std, mean + std, alpha=0.2)
     axes[0].set_ylabel("success")
@@ -222,8 +237,9 @@ def write_report(root: str | Path, out: str | Path) -> Path:
     states = plan_status(root, plan)
     missing = [name for name, state in states.items() if state != "done"]
     lines = [f"# {SPECS[plan.spec].title}", "",
-             f"Run root `{root}`; recipe `{plan.recipe}`; scale {plan.scale:g} of the paper's budget: {plan.budget['pretrain_iterations']} "
-             f"pre-training and {plan.budget['finetune_iterations']} fine-tuning iterations of "
+             f"Run root `{root}`; recipe `{plan.recipe}`; scale {plan.scale:g} of the paper's budget: "
+             + ("" if plan.options.prior else f"{plan.budget['pretrain_iterations']} pre-training and ")
+             + f"{plan.budget['finetune_iterations']} fine-tuning iterations of "
              f"{plan.budget['samples_per_iteration']} samples, {plan.budget['samples_per_expert']:,} samples per expert "
              f"for the student. "
              f"{len(plan.runs) - len(missing)}/{len(plan.runs)} runs done.", ""]
@@ -232,7 +248,7 @@ def write_report(root: str | Path, out: str | Path) -> Path:
     if missing:
         lines += ["Not done (their cells show —): " + ", ".join(f"{n} ({states[n]})" for n in missing), ""]
     for k, comparison in enumerate(plan.comparisons, 1):
-        lines += _comparison_section(root, plan, comparison, out, k)
+        lines += _comparison_section(root, plan, comparison, states, out, k)
     lines += _evaluation_sections(root, plan, out)
     lines += _synergy_sections(root, out)
     report = out / "report.md"
