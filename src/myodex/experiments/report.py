@@ -226,6 +226,17 @@ def _eval_table(rows: list[dict[str, Any]] | None) -> list[str]:
     return lines
 
 
+def _budget_sentence(plan: Plan) -> str:
+    """The budgets the root's runs were planned with (none for a root that only evaluates an existing prior)."""
+    trains = any(run.job.kind in ("train", "finetune", "distill") for run in plan.runs)
+    if not trains:
+        return ""
+    pretrain = "" if plan.options.prior else f"{plan.budget['pretrain_iterations']} pre-training and "
+    return (f"scale {plan.scale:g} of the paper's budget: {pretrain}{plan.budget['finetune_iterations']} fine-tuning "
+            f"iterations of {plan.budget['samples_per_iteration']} samples, {plan.budget['samples_per_expert']:,} samples "
+            "per expert for the student. ")
+
+
 def write_report(root: str | Path, out: str | Path) -> Path:
     """``root``: an experiment run root (its experiment.json names the spec, scale and tasks)."""
     import matplotlib
@@ -237,12 +248,8 @@ def write_report(root: str | Path, out: str | Path) -> Path:
     states = plan_status(root, plan)
     missing = [name for name, state in states.items() if state != "done"]
     lines = [f"# {SPECS[plan.spec].title}", "",
-             f"Run root `{root}`; recipe `{plan.recipe}`; scale {plan.scale:g} of the paper's budget: "
-             + ("" if plan.options.prior else f"{plan.budget['pretrain_iterations']} pre-training and ")
-             + f"{plan.budget['finetune_iterations']} fine-tuning iterations of "
-             f"{plan.budget['samples_per_iteration']} samples, {plan.budget['samples_per_expert']:,} samples per expert "
-             f"for the student. "
-             f"{len(plan.runs) - len(missing)}/{len(plan.runs)} runs done.", ""]
+             f"Run root `{root}`; recipe `{plan.recipe}`; " + _budget_sentence(plan)
+             + f"{len(plan.runs) - len(missing)}/{len(plan.runs)} runs done.", ""]
     if plan.options.describe():
         lines += [f"Options of this root: {plan.options.describe()}.", ""]
     if missing:
