@@ -22,14 +22,18 @@ $(STAMP): pyproject.toml
 
 # The main job at a small budget: the shipped duck-lift expert lifting the duck (video), then a
 # fine-tuning from it on an unseen lift task (resumable), evaluated, plotted and rendered.
-DEMO_RUN ?= runs/demo-finetune
+DEMO_RUN ?= runs/demo-finetune-duck
+DEMO_TASK ?= duck-lift
+# The shipped prior on one of its tasks, then fine-tuned on an unseen lift task until it solves it (det S >= 0.8
+# with the object lifted) or 120 iterations; S before and after, the curve and both videos.
 demo: $(STAMP) system-deps
 	$(VENV)/bin/myodex priors
-	$(VENV)/bin/myodex render duck-lift-expert --task duck-lift --out out/demo_expert_duck-lift.mp4
-	$(VENV)/bin/myodex finetune --prior duck-lift-expert --task mouse-lift --iterations 3 --run-dir $(DEMO_RUN) --eval-every 1 --eval-episodes 2
-	$(VENV)/bin/myodex eval $(DEMO_RUN) --episodes 5
+	$(VENV)/bin/myodex render myodex14 --task airplane-fly1 --out out/demo_prior_airplane-fly1.mp4
+	$(VENV)/bin/myodex eval myodex14 --tasks $(DEMO_TASK)
+	$(VENV)/bin/myodex finetune --prior myodex14 --task $(DEMO_TASK) --reset-action-mean --iterations 120 --eval-every 10 --eval-episodes 1 --stop-at-success 0.8 --stop-at-lifted-success 0.5 --run-dir $(DEMO_RUN)
+	$(VENV)/bin/myodex eval $(DEMO_RUN) --tasks $(DEMO_TASK)
 	$(VENV)/bin/myodex plot $(DEMO_RUN) --out out/demo_curves.png
-	$(VENV)/bin/myodex render $(DEMO_RUN) --task mouse-lift --out out/demo_mouse-lift.mp4
+	$(VENV)/bin/myodex render $(DEMO_RUN) --task $(DEMO_TASK) --out out/demo_finetuned_$(DEMO_TASK).mp4
 
 test: $(STAMP) system-deps
 	$(PY) -m pytest -q --durations=10

@@ -37,11 +37,6 @@ def _mean_std(values: list[float], fmt: str = "{:.2f}") -> str:
     return f"{fmt.format(np.mean(values))} ± {fmt.format(np.std(values))}"
 
 
-def _success_at(curve: list[dict[str, Any]], iteration: int) -> float | None:
-    before = [r for r in curve if r["iteration"] <= iteration]
-    return before[-1]["success"] if before else None
-
-
 def _value_at(curve: list[dict[str, Any]], iteration: int, key: str, finished: bool) -> float | None:
     """``key`` at the last evaluation up to ``iteration``; None before the first, or past the end of a run
     that has not finished."""
@@ -93,8 +88,9 @@ def _comparison_section(root: Path, plan: Plan, comparison: Comparison, states: 
     for task in plan.tasks:
         cells = []
         for learner in learners:
-            curve = curves[learner].get(task, [])
-            cells += ["—" if _success_at(curve, m) is None else f"{_success_at(curve, m):.2f}" for m in milestones]
+            curve, run = curves[learner].get(task, []), comparison.learners[learner].get(task)
+            values = [_value_at(curve, m, "success", states.get(run) == "done") for m in milestones]
+            cells += ["—" if v is None else f"{v:.2f}" for v in values]
         for learner in learners:
             curve = curves[learner].get(task, [])
             its = iterations_to_solve(curve) if curve else None
