@@ -80,15 +80,21 @@ class PlanOptions:
 
     def describe(self) -> str:
         """One sentence for the report (empty: the spec as planned)."""
-        parts = [f"prior `{self.prior}` (not trained here)" if self.prior else "",
-                 f"student distilled from {len(self.teachers)} existing experts ({', '.join(f'`{t}`' for t in self.teachers)})"
-                 if self.teachers else "",
-                 f"env overrides {', '.join(self.env)}" if self.env else "",
-                 f"experts and fine-tunings stop at deterministic success {self.stop_at_success:g}"
-                 + (f" with lifted success {self.stop_at_lifted_success:g}" if self.stop_at_lifted_success is not None else "")
-                 + " (their final success is the one they stopped at)" if self.stop_at_success is not None else "",
-                 "fine-tunings start with the action mean reset (--reset-action-mean)" if self.reset_action_mean else ""]
-        return "; ".join(p for p in parts if p)
+        parts = []
+        if self.prior:
+            parts.append(f"prior `{self.prior}` (not trained here)")
+        if self.teachers:
+            parts.append(f"student distilled from {len(self.teachers)} existing experts "
+                         f"({', '.join(f'`{t}`' for t in self.teachers)})")
+        if self.env:
+            parts.append(f"env overrides {', '.join(self.env)}")
+        if self.stop_at_success is not None:
+            lifted = "" if self.stop_at_lifted_success is None else f" with lifted success {self.stop_at_lifted_success:g}"
+            parts.append(f"experts and fine-tunings stop at deterministic success {self.stop_at_success:g}{lifted} "
+                         "(their final success is the one they stopped at)")
+        if self.reset_action_mean:
+            parts.append("fine-tunings start with the action mean reset (--reset-action-mean)")
+        return "; ".join(parts)
 
 
 @dataclass
