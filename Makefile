@@ -20,12 +20,11 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e ".[dev]"
 	touch $(STAMP)
 
-# The main job at a small budget: the shipped duck-lift expert lifting the duck (video), then a
-# fine-tuning from it on an unseen lift task (resumable), evaluated, plotted and rendered.
+# The main job at a small budget: the shipped prior on one of its tasks (video), its S on an unseen lift task,
+# then fine-tuned there until it solves it (det S >= 0.8 with the object lifted) or 120 iterations (resumable),
+# evaluated, plotted and rendered.
 DEMO_RUN ?= runs/demo-finetune-duck
 DEMO_TASK ?= duck-lift
-# The shipped prior on one of its tasks, then fine-tuned on an unseen lift task until it solves it (det S >= 0.8
-# with the object lifted) or 120 iterations; S before and after, the curve and both videos.
 demo: $(STAMP) system-deps
 	$(VENV)/bin/myodex priors
 	$(VENV)/bin/myodex render myodex14 --task airplane-fly1 --out out/demo_prior_airplane-fly1.mp4

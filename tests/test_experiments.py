@@ -275,6 +275,31 @@ def test_a_killed_runner_stops_its_runs_at_their_checkpoints(tmp_path):
     assert {run_status(root, r) for r in plan.runs} == {"pending"}
 
 
+def test_ctrl_c_of_a_ray_runner_cancels_its_runs(tmp_path):
+    """On Ray, Ctrl-C of the driver cancels its runs' tasks instead of waiting for them to finish (it waited
+    before), and leaves them pending, to resume from their last checkpoints."""
+    pytest.importorskip("ray")
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    root = tmp_path / "smoke"
+    command = [sys.executable, "-m", "myodex", "experiment", "run", "smoke", "--scale", "40", "--run-root", str(root),
+               "--workers", "2", "--ray-address", "local"]
+    # SIGINT back to its default in the child (a background test run inherits it ignored)
+    runner = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(root.glob("*/config.json"))) < 2:  # both runs started
+        time.sleep(0.1)
+    runner.send_signal(signal.SIGINT)
+    _, err = runner.communicate(timeout=60)
+    assert runner.returncode == 130 and "myodex: interrupted" in err and "Traceback" not in err, err
+    plan = plan_experiment("smoke", scale=40)
+    assert {run_status(root, r) for r in plan.runs} == {"pending"}
+
+
 def test_a_launcher_error_fails_that_run_with_its_message(tmp_path, monkeypatch):
     import myodex.experiments.runner as runner
 

@@ -290,15 +290,17 @@ def _experiment_plan(args: argparse.Namespace):
 
 
 def _root_relative(path: str, root: Path, flag: str) -> str:
-    """A checkpoint the user named (relative to the current directory), relative to the run root."""
-    from myodex.experiments.jobs import relative_to_root
-    from myodex.experiments.runner import MANIFEST
-    from myodex.rl.priors import is_shipped_name
+    """A checkpoint the user named (relative to the current directory), relative to the run root; loaded
+    first, so that a missing or unreadable one is named now rather than when its runs start."""
+    from myodex.experiments.jobs import relative_to
+    from myodex.rl.checkpoint import CheckpointError
+    from myodex.rl.policy import TrainedPolicy
 
-    if not (is_shipped_name(path) or Path(path).exists()):
-        raise ValueError(f"{flag} {path}: no such checkpoint or run directory, and no shipped policy of that name "
-                         "(`myodex priors` lists them)")
-    return relative_to_root(path, root / MANIFEST)  # relative to the directory that holds the manifest
+    try:
+        TrainedPolicy.load(path)
+    except CheckpointError as error:
+        raise CheckpointError(f"{flag} {error}") from None
+    return relative_to(path, root)
 
 
 def _cmd_experiment_run(args: argparse.Namespace) -> int:

@@ -307,11 +307,16 @@ def execute_stored(run_dir: str | Path, progress: bool = True) -> JobOutcome:
 def relative_to_root(path: str, run_dir: str | Path) -> str:
     """A path the user typed (relative to the current directory), relative to ``run_dir``'s run root
     (a shipped policy's name stays a name)."""
+    return relative_to(path, Path(run_dir).absolute().parent)
+
+
+def relative_to(path: str, root: str | Path) -> str:
+    """A path the user typed, relative to the run root ``root`` (a shipped policy's name stays a name)."""
     from myodex.rl.priors import is_shipped_name
 
     if is_shipped_name(path):
         return path
-    return os.path.relpath(Path(path).absolute(), Path(run_dir).absolute().parent)
+    return os.path.relpath(Path(path).absolute(), Path(root).absolute())
 
 
 def _train(config: TrainConfig, run_dir: Path, progress: bool) -> JobOutcome:

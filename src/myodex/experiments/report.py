@@ -64,9 +64,11 @@ def _comparison_section(root: Path, plan: Plan, comparison: Comparison, states: 
         header += " paper: solved | paper: success | paper: iterations to solve |"
     lines += [header, "|" + "---|" * (header.count("|") - 1)]
     curves = {learner: {task: _curve(root, run) for task, run in runs.items()} for learner, runs in comparison.learners.items()}
+    finished = {learner: {task: states.get(run) == "done" for task, run in runs.items()}
+                for learner, runs in comparison.learners.items()}
     finals: dict[str, list[float]] = {}
     for learner, by_task in curves.items():
-        done = {t: c for t, c in by_task.items() if c and states[comparison.learners[learner][t]] == "done"}
+        done = {t: c for t, c in by_task.items() if c and finished[learner][t]}
         final = [c[-1]["success"] for c in done.values()]
         solve = [iterations_to_solve(c) for c in done.values()]
         solved = [s for s in solve if s is not None]
@@ -88,8 +90,8 @@ def _comparison_section(root: Path, plan: Plan, comparison: Comparison, states: 
     for task in plan.tasks:
         cells = []
         for learner in learners:
-            curve, run = curves[learner].get(task, []), comparison.learners[learner].get(task)
-            values = [_value_at(curve, m, "success", states.get(run) == "done") for m in milestones]
+            curve = curves[learner].get(task, [])
+            values = [_value_at(curve, m, "success", finished[learner].get(task, False)) for m in milestones]
             cells += ["—" if v is None else f"{v:.2f}" for v in values]
         for learner in learners:
             curve = curves[learner].get(task, [])
@@ -106,9 +108,8 @@ def _comparison_section(root: Path, plan: Plan, comparison: Comparison, states: 
         if not started:
             continue
         iterations = sorted({r["iteration"] for c in started.values() for r in c})
-        finished = {t: states[comparison.learners[learner][t]] == "done" for t in started}
         for ax, key, scale_y in ((axes[0], "success", 1.0), (axes[1], "object_error", 100.0)):
-            columns = [[_value_at(c, it, key, finished[t]) for t, c in started.items()] for it in iterations]
+            columns = [[_value_at(c, it, key, finished[learner][t]) for t, c in started.items()] for it in iterations]
             values = [np.array([v for v in column if v is not None]) * scale_y for column in columns]
             mean, std = np.array([v.mean() for v in values]), np.array([v.std() for v in values])
             ax.plot(iterations, mean, label=learner)
@@ -246,8 +247,9 @@ def write_report(root: str | Path, out: str | Path) -> Path:
     lines = [f"# {SPECS[plan.spec].title}", "",
              f"Run root `{root}`; recipe `{plan.recipe}`; " + _budget_sentence(plan)
              + f"{len(plan.runs) - len(missing)}/{len(plan.runs)} runs done.", ""]
-    if plan.options.describe():
-        lines += [f"Options of this root: {plan.options.describe()}.", ""]
+    options = plan.options.describe()
+    if options:
+        lines += [f"Options of this root: {options}.", ""]
     if missing:
         lines += ["Not done (their cells show —): " + ", ".join(f"{n} ({states[n]})" for n in missing), ""]
     for k, comparison in enumerate(plan.comparisons, 1):

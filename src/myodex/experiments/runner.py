@@ -104,15 +104,19 @@ def execute(root: Path, run: Run, threads: int) -> int:
 _CHILDREN: set[subprocess.Popen] = set()  # this process's running runs
 
 
-def _stop_children(grace_s: float = 2.0) -> None:
-    """The runner was interrupted: end its runs as a Ctrl-C ends a training (each saves its checkpoint).
-    A terminal's Ctrl-C reached them already; a ``kill`` of the runner alone did not, so after ``grace_s``
-    the ones still running get SIGTERM."""
-    deadline = time.monotonic() + grace_s
-    while _CHILDREN and time.monotonic() < deadline:
-        time.sleep(0.1)
-    for child in list(_CHILDREN):
-        child.send_signal(signal.SIGTERM)
+def _local_launcher(root: Path, threads: int):
+    """(launch, stop): each run a subprocess here; ``stop`` ends them as a Ctrl-C ends a training (each saves
+    its checkpoint). A terminal's Ctrl-C reached them already; a ``kill`` of the runner alone did not, so after
+    a grace of 2 s the ones still running get SIGTERM."""
+
+    def stop() -> None:
+        deadline = time.monotonic() + 2.0
+        while _CHILDREN and time.monotonic() < deadline:
+            time.sleep(0.1)
+        for child in list(_CHILDREN):
+            child.send_signal(signal.SIGTERM)
+
+    return (lambda run: execute(root, run, threads)), stop
 
 
 def _node_name() -> str:
@@ -143,7 +147,7 @@ def run_plan(plan: Plan, root: str | Path, workers: int = 1, ray_address: str | 
     root = Path(root).resolve()
     write_manifest(root, plan)
     threads = max(1, usable_cores() // workers)
-    launch = _ray_launcher(ray_address, root, threads) if ray_address else (lambda run: execute(root, run, threads))
+    launch, stop = _ray_launcher(ray_address, root, threads) if ray_address else _local_launcher(root, threads)
     states = plan_status(root, plan)
     for name, state in states.items():
         if state == "running":
@@ -151,19 +155,19 @@ def run_plan(plan: Plan, root: str | Path, workers: int = 1, ray_address: str | 
     pending = [r for r in plan.runs if states[r.name] != "done"]
     log(f"{plan.spec} at scale {plan.scale:g}: {len(plan.runs)} runs, {len(plan.runs) - len(pending)} already done, "
         f"{workers} worker(s){' on Ray' if ray_address else ''}")
-    running: dict = {}
     with ThreadPoolExecutor(max_workers=workers) as pool:
         try:
-            _schedule(root, pending, running, states, pool, launch, workers, log)
+            _schedule(root, pending, states, pool, launch, workers, log)
         except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the runs stop at their checkpoints, the pool waits for them
-            _stop_children()
+            stop()
             raise
     return states
 
 
-def _schedule(root: Path, pending: list[Run], running: dict, states: dict[str, str], pool: ThreadPoolExecutor,
-              launch, workers: int, log: Callable[[str], None]) -> None:
+def _schedule(root: Path, pending: list[Run], states: dict[str, str], pool: ThreadPoolExecutor, launch,
+              workers: int, log: Callable[[str], None]) -> None:
     """Start every run whose dependencies are done while a worker is free, until none is left."""
+    running: dict = {}
     while pending or running:
         for run in list(pending):
             if any(states[d] in ("failed", "blocked") for d in run.deps):
@@ -202,7 +206,7 @@ def _timed(launch, run: Run) -> tuple[int, float, str | None]:
 
 
 def _ray_launcher(address: str, root: Path, threads: int):
-    """Each run is a Ray task (``threads`` CPUs) that runs the same subprocess on whichever node
+    """(launch, stop). Each run is a Ray task (``threads`` CPUs) that runs the same subprocess on whichever node
     Ray picks; a cluster therefore needs the run root on a shared filesystem. A task whose worker or
     node dies is retried by Ray (twice), and the retry resumes the run from its last checkpoint."""
     import ray
@@ -216,11 +220,23 @@ def _ray_launcher(address: str, root: Path, threads: int):
     largest = max((n["Resources"].get("CPU", 0) for n in ray.nodes() if n["Alive"]), default=1)
     threads = max(1, min(threads, int(largest)))
     remote = ray.remote(num_cpus=threads, max_retries=2)(execute)
+    tasks: set = set()
 
     def launch(run: Run) -> int:
-        return ray.get(remote.remote(root, run, threads))
+        task = remote.remote(root, run, threads)
+        tasks.add(task)
+        try:
+            return ray.get(task)
+        finally:
+            tasks.discard(task)
 
-    return launch
+    def stop() -> None:
+        """A forced cancel ends each run's worker and the run with it (it resumes from its last periodic
+        checkpoint); cancelled tasks are not retried. Without it the pool would wait for the runs to finish."""
+        for task in list(tasks):
+            ray.cancel(task, force=True)
+
+    return launch, stop
 
 
 def _tail(path: Path, lines: int = 15) -> str:
