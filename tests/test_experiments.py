@@ -97,6 +97,26 @@ def test_an_existing_prior_and_teachers_replace_the_runs_that_would_train_them()
         plan_experiment("zero-shot", tasks="mouse-lift", options=PlanOptions(teachers=("../a",)))
 
 
+def test_the_adroitdex_comparison_leaves_out_the_student_and_sets_the_paper_adroit_numbers_beside_it():
+    """--no-student plans neither the student nor the 14 experts it is distilled from (the paper compares AdroitDex
+    with PGDM's experts only); a recipe on the Adroit makes the plan an Adroit one, with the paper's AdroitDex numbers;
+    teachers for a student that is left out are refused."""
+    from myodex.experiments.specs import PAPER_ADROITDEX, PlanOptions
+
+    options = PlanOptions(prior="../prior", student=False)
+    plan = plan_experiment("transfer", scale=0.01, tasks="mouse-lift,duck-lift", recipe="adroit-grip", options=options)
+    assert [r.name for r in plan.runs] == ["ft-myodex-mouse-lift", "expert-mouse-lift", "ft-myodex-duck-lift",
+                                           "expert-duck-lift"]
+    assert plan.robot == "adroit" and plan.prior_name == "AdroitDex"
+    assert plan.runs[1].job.config.env.robot == "adroit"
+    assert list(plan.comparisons[0].learners) == ["expert", "myodex"] and plan.comparisons[0].paper == PAPER_ADROITDEX
+    assert "no distilled student (--no-student)" in options.describe()
+    multitask = plan_experiment("multitask", tasks="mouse-lift", options=PlanOptions(prior="../prior", student=False))
+    assert [r.name for r in multitask.runs] == ["eval-prior-myodex14-multi-task"] and multitask.robot == "myohand"
+    with pytest.raises(ValueError, match="--teachers are the experts of the distilled student, which --no-student"):
+        plan_experiment("transfer", tasks="mouse-lift", options=PlanOptions(teachers=("../a",), student=False))
+
+
 def test_a_root_remembers_its_options(tmp_path, capsys):
     """The options are stored in experiment.json and planned again by a command that gives none; a given
     one replaces the stored one; a prior that does not exist is named."""
@@ -116,6 +136,8 @@ def test_a_root_remembers_its_options(tmp_path, capsys):
     assert "prior-myodex14" not in states and "ft-myodex-mouse-lift" in states
     args = build_parser().parse_args(["experiment", "status", "transfer", "--run-root", str(root), "--stop-at-success", "0.9"])
     assert _experiment_plan(args)[1].options == dataclasses.replace(plan.options, stop_at_success=0.9)
+    args = build_parser().parse_args(["experiment", "status", "transfer", "--run-root", str(root), "--no-student"])
+    assert _experiment_plan(args)[1].options == dataclasses.replace(plan.options, student=False)
     assert main(["experiment", "status", "transfer", "--run-root", str(root), "--prior", str(tmp_path / "nope.zip")]) == 2
     assert "--prior " + str(tmp_path / "nope.zip") + ": no such checkpoint" in capsys.readouterr().err
 
@@ -424,7 +446,7 @@ def test_the_report_sets_myodex_against_each_learner_as_the_paper_claims():
     """Solved counts over the tasks both learners finished, speed to 0.8 over the tasks both solved, and the
     paper's ratios (37/22 solved, 5.7k/1.9k iterations) beside them; a task one learner has not finished is left out."""
     from myodex.experiments.report import _myodex_ratios
-    from myodex.experiments.specs import PAPER_TRANSFER
+    from myodex.experiments.specs import PAPER_ADROITDEX, PAPER_TRANSFER
 
     def curve(*successes):
         return [{"iteration": 10 * k, "success": s, "mode": "deterministic"} for k, s in enumerate(successes)]
@@ -440,3 +462,5 @@ def test_the_report_sets_myodex_against_each_learner_as_the_paper_claims():
     assert "to 0.8 in 10 against 20 iterations on the 1 task(s) both solved (2.00x as fast)" in _myodex_ratios(
         curves, finished, PAPER_TRANSFER)[0]
     assert _myodex_ratios({"expert": curves["expert"]}, finished, PAPER_TRANSFER) == []
+    adroit = _myodex_ratios(curves, finished, PAPER_ADROITDEX, "AdroitDex")[0]  # the paper's 10M against PGDM's 50M
+    assert adroit.startswith("- AdroitDex against expert") and adroit.endswith("(paper: 5x fewer steps to the same success).")

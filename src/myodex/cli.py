@@ -274,7 +274,8 @@ def _experiment_plan(args: argparse.Namespace):
     given = {"prior": args.prior and _root_relative(args.prior, root, "--prior"),
              "teachers": args.teachers and tuple(_root_relative(t, root, "--teachers") for t in args.teachers.split(",")),
              "env": args.env and tuple(args.env), "stop_at_success": args.stop_at_success,
-             "stop_at_lifted_success": args.stop_at_lifted_success, "reset_action_mean": args.reset_action_mean}
+             "stop_at_lifted_success": args.stop_at_lifted_success, "reset_action_mean": args.reset_action_mean,
+             "student": False if args.no_student else None}
     stored: dict = {}
     try:  # the values this root was started with, else the defaults
         manifest = read_manifest(root)
@@ -586,6 +587,9 @@ def build_parser() -> argparse.ArgumentParser:
         command.add_argument("--stop-at-lifted-success", type=float, help="... and this success while the object is lifted")
         command.add_argument("--reset-action-mean", action="store_true", default=None,
                              help="fine-tunings start at action 0 on their source's features")
+        command.add_argument("--no-student", action="store_true", default=None,
+                             help="leave out the distilled student and the experts it needs (transfer, multitask; "
+                                  "the paper's AdroitDex comparison has none)")
         if name == "run":
             command.add_argument("--workers", type=int, default=1, help="runs at once (each gets cores / workers threads)")
             command.add_argument("--ray-address", help="run on Ray: a cluster address, or 'local' to start Ray here")

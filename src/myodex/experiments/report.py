@@ -47,9 +47,10 @@ def _value_at(curve: list[dict[str, Any]], iteration: int, key: str, finished: b
 
 
 def _myodex_ratios(curves: dict[str, dict[str, list]], finished: dict[str, dict[str, bool]],
-                   paper: dict[str, dict[str, Any]]) -> list[str]:
-    """MyoDex against each other learner, as the paper's claim is put (solved counts, speed to 0.8): over the tasks
-    both finished, and the mean iterations to 0.8 on the tasks both solved, with the paper's ratios."""
+                   paper: dict[str, dict[str, Any]], name: str = "MyoDex") -> list[str]:
+    """The prior (``name``: MyoDex, or AdroitDex on the Adroit) against each other learner, as the paper's claim is
+    put (solved counts, speed to 0.8): over the tasks both finished, and the mean iterations to 0.8 on the tasks both
+    solved, with the paper's ratios."""
     if "myodex" not in curves:
         return []
     lines = []
@@ -59,17 +60,20 @@ def _myodex_ratios(curves: dict[str, dict[str, list]], finished: dict[str, dict[
         its = {learner: {t: iterations_to_solve(curves[learner][t]) for t in tasks} for learner in ("myodex", other)}
         solved = {learner: sum(v is not None for v in its[learner].values()) for learner in its}
         both = [t for t in tasks if its["myodex"][t] is not None and its[other][t] is not None]
-        text = (f"- MyoDex against {other} on the {len(tasks)} task(s) both finished: solved {solved['myodex']} against "
+        text = (f"- {name} against {other} on the {len(tasks)} task(s) both finished: solved {solved['myodex']} against "
                 f"{solved[other]}" + (f" ({solved['myodex'] / solved[other]:.2f}x)" if solved[other] else ""))
         if both:  # the ratio of the mean iterations, as the paper's 5.7k / 1.9k
             myodex_its, other_its = (np.mean([its[learner][t] for t in both]) for learner in ("myodex", other))
             text += (f"; to 0.8 in {myodex_its:.0f} against {other_its:.0f} iterations on the {len(both)} task(s) both solved"
-                     + (f" ({other_its / myodex_its:.2f}x as fast)" if myodex_its else " (MyoDex at its first evaluation)"))
+                     + (f" ({other_its / myodex_its:.2f}x as fast)" if myodex_its else f" ({name} at its first evaluation)"))
         paper_myodex, paper_other = paper.get("myodex", {}), paper.get(other, {})
         if "solved_count" in paper_myodex and "solved_count" in paper_other:
             text += (f" (paper: {paper_myodex['solved_count'] / paper_other['solved_count']:.2f}x the solved count; "
                      f"{paper_other['mean_iterations'] / paper_myodex['mean_iterations']:.1f}x as fast, each learner's "
                      f"mean iterations over its own solved tasks)")
+        if "steps_to_success" in paper_myodex and "steps_to_success" in paper_other:
+            text += (f" (paper: {paper_other['steps_to_success'] / paper_myodex['steps_to_success']:.0f}x fewer steps "
+                     f"to the same success)")
         lines.append(text + ".")
     return lines + [""]
 
@@ -109,7 +113,7 @@ def _comparison_section(root: Path, plan: Plan, comparison: Comparison, states: 
             row += f" {paper.get('solved', '—')} | {paper.get('success', '—')} | {paper.get('iterations_to_solve', '—')} |"
         lines.append(row)
     lines.append("")
-    lines += _myodex_ratios(curves, finished, comparison.paper)
+    lines += _myodex_ratios(curves, finished, comparison.paper, plan.prior_name)
     # Per-task table (the appendix's): success at the scaled 1k/2k/3k iterations and iterations to 0.8.
     learners = list(curves)
     head = "| task | " + " | ".join(f"{l} S@{m}" for l in learners for m in milestones) + " | " + \

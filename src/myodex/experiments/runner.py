@@ -55,7 +55,7 @@ def write_manifest(root: Path, plan: Plan) -> None:
     """The whole plan (every run's typed job, the comparisons and evaluations), so the report reads
     what was run instead of planning it again."""
     root.mkdir(parents=True, exist_ok=True)
-    data = {"spec": plan.spec, "scale": plan.scale, "tasks": plan.tasks, "recipe": plan.recipe,
+    data = {"spec": plan.spec, "scale": plan.scale, "tasks": plan.tasks, "recipe": plan.recipe, "robot": plan.robot,
             "options": asdict(plan.options), "budget": plan.budget,
             "runs": [{"name": r.name, "deps": list(r.deps), **job_to_dict(r.job)} for r in plan.runs],
             "comparisons": [asdict(c) for c in plan.comparisons], "evaluations": [asdict(e) for e in plan.evaluations]}
@@ -79,7 +79,8 @@ def read_plan(root: Path) -> Plan:
     comparisons = [Comparison(**c) for c in data.get("comparisons", [])]
     evaluations = [Evaluation(**e) for e in data.get("evaluations", [])]
     return Plan(data["spec"], data["scale"], data["tasks"], runs, comparisons, evaluations, data["budget"],
-                data.get("recipe", RECIPE_OF_OLDER_ROOTS), PlanOptions.from_dict(data.get("options", {})))
+                data.get("recipe", RECIPE_OF_OLDER_ROOTS), data.get("robot", "myohand"),
+                PlanOptions.from_dict(data.get("options", {})))
 
 
 def execute(root: Path, run: Run, threads: int) -> int:

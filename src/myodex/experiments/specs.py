@@ -45,6 +45,10 @@ PAPER_NUM_TASKS = {  # table "fine-tuning statistics based on different MyoDex p
     "myodex18": {"solved": "87% (34/39)", "success": "0.91 ± 0.2"},
 }
 PAPER_CHECKPOINT_SOLVED = {2_500: "98% (56/57)", 7_500: "91% (52/57)", 37_500: "61% (35/57)"}
+PAPER_ADROITDEX = {  # section "AdroitDex": 34 unseen TCDM tasks, read off its figure; PGDM = experts from scratch
+    "expert": {"success": "74.5% after ~50M steps (PGDM, 34 TCDM tasks)", "steps_to_success": 50_000_000},
+    "myodex": {"success": "74.5% after ~10M steps (34 TCDM tasks)", "steps_to_success": 10_000_000},
+}
 
 
 @dataclass(frozen=True)
@@ -83,6 +87,7 @@ class PlanOptions:
     stop_at_success: float | None = None  # experts and fine-tunings end at this deterministic success ...
     stop_at_lifted_success: float | None = None  # ... and (if set) this success while the object is lifted
     reset_action_mean: bool = False  # fine-tunings start at action 0 on their source's features (--reset-action-mean)
+    student: bool = True  # False: no distilled student (--no-student; the paper's AdroitDex comparison has none)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "PlanOptions":
@@ -104,6 +109,8 @@ class PlanOptions:
                          "(their final success is the one they stopped at)")
         if self.reset_action_mean:
             parts.append("fine-tunings start with the action mean reset (--reset-action-mean)")
+        if not self.student:
+            parts.append("no distilled student (--no-student)")
         return "; ".join(parts)
 
 
@@ -117,7 +124,13 @@ class Plan:
     evaluations: list[Evaluation] = field(default_factory=list)
     budget: dict[str, int] = field(default_factory=dict)
     recipe: str = DEFAULT_RECIPE  # the recipe of every train and fine-tune run
+    robot: str = "myohand"  # its runs' robot (the recipe's and the env overrides'): which paper numbers apply
     options: PlanOptions = field(default_factory=PlanOptions)
+
+    @property
+    def prior_name(self) -> str:
+        """What the paper calls the prior on this robot."""
+        return "AdroitDex" if self.robot == "adroit" else "MyoDex"
 
     def add(self, run: Run) -> str:
         if run.name not in {r.name for r in self.runs}:
@@ -187,14 +200,18 @@ def _scaled(paper: int, scale: float) -> int:
 
 
 def _three_learners(b: _Builder, pretrain_tasks: str, tasks: list[str]) -> str:
-    """Expert from scratch vs fine-tuned student vs fine-tuned prior on ``tasks``; returns the prior."""
-    prior, student = b.prior(pretrain_tasks), b.student(pretrain_tasks)
-    learners: dict[str, dict[str, str]] = {"expert": {}, "student": {}, "myodex": {}}
+    """Expert from scratch vs fine-tuned student (unless ``--no-student``) vs fine-tuned prior on ``tasks``;
+    returns the prior."""
+    prior = b.prior(pretrain_tasks)
+    student = b.student(pretrain_tasks) if b.options.student else None
+    learners: dict[str, dict[str, str]] = {"expert": {}, **({"student": {}} if student else {}), "myodex": {}}
     for t in tasks:  # run task by task, so that a root run part of the way has every learner on its first tasks
         learners["myodex"][t] = b.finetune_from("myodex", prior, t)
         learners["expert"][t] = b.expert(t)
-        learners["student"][t] = b.finetune_from("student", student, t)
-    b.plan.comparisons.append(Comparison("transfer", learners, paper=PAPER_TRANSFER))
+        if student:
+            learners["student"][t] = b.finetune_from("student", student, t)
+    paper = PAPER_TRANSFER if b.plan.robot == "myohand" else PAPER_ADROITDEX
+    b.plan.comparisons.append(Comparison("transfer", learners, paper=paper))
     return prior
 
 
@@ -205,7 +222,8 @@ def _transfer(b: _Builder, tasks: list[str]) -> None:
 def _multitask(b: _Builder, tasks: list[str]) -> None:
     joined = ",".join(tasks)
     b.evaluate("multi-task", "myodex", b.prior("myodex14"), joined)
-    b.evaluate("multi-task", "student", b.student("myodex14"), joined)
+    if b.options.student:
+        b.evaluate("multi-task", "student", b.student("myodex14"), joined)
 
 
 def _checkpoints(b: _Builder, tasks: list[str]) -> None:
@@ -311,13 +329,16 @@ def plan_experiment(spec_name: str, scale: float | None = None, tasks: str | Non
         names = _diversity_heldout()
     else:
         names = [t.name for t in resolve_tasks(spec.default_tasks)]
+    if options and options.teachers and not options.student:
+        raise ValueError("--teachers are the experts of the distilled student, which --no-student leaves out: give one of them")
     effective = scale * spec.base_scale
     plan = Plan(spec_name, scale, names, options=options or PlanOptions())
     if recipe is not None:
         plan.recipe = get_recipe(recipe).name
     builder = _Builder(plan, spec, _scaled(PAPER_PRETRAIN, effective), _scaled(PAPER_FINETUNE, effective),
                        max(1_000, round(PAPER_SAMPLES_PER_EXPERT * effective)))
-    spi = get_recipe(plan.recipe).train_config("mouse-lift", 1, ppo=spec.ppo).ppo.samples_per_iteration
+    probe = get_recipe(plan.recipe).train_config("mouse-lift", 1, env=plan.options.env, ppo=spec.ppo)
+    plan.robot, spi = probe.env.robot, probe.ppo.samples_per_iteration
     plan.budget = {"pretrain_iterations": builder.pretrain, "finetune_iterations": builder.finetune,
                    "samples_per_expert": builder.samples, "samples_per_iteration": spi}
     spec.build(builder, names)
