@@ -262,9 +262,9 @@ def _budget_sentence(plan: Plan) -> str:
     if not trains:
         return ""
     pretrain = "" if plan.options.prior else f"{plan.budget['pretrain_iterations']} pre-training and "
+    student = f", {plan.budget['samples_per_expert']:,} samples per expert for the student" if plan.options.student else ""
     return (f"scale {plan.scale:g} of the paper's budget: {pretrain}{plan.budget['finetune_iterations']} fine-tuning "
-            f"iterations of {plan.budget['samples_per_iteration']} samples, {plan.budget['samples_per_expert']:,} samples "
-            "per expert for the student. ")
+            f"iterations of {plan.budget['samples_per_iteration']} samples{student}. ")
 
 
 def write_report(root: str | Path, out: str | Path) -> Path:
@@ -277,7 +277,8 @@ def write_report(root: str | Path, out: str | Path) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     states = plan_status(root, plan)
     missing = [name for name, state in states.items() if state != "done"]
-    lines = [f"# {SPECS[plan.spec].title}", "",
+    on_robot = "" if plan.robot == "myohand" else f" (on the {plan.robot.capitalize()}: the prior is {plan.prior_name})"
+    lines = [f"# {SPECS[plan.spec].title}{on_robot}", "",
              f"Run root `{root}`; recipe `{plan.recipe}`; " + _budget_sentence(plan)
              + f"{len(plan.runs) - len(missing)}/{len(plan.runs)} runs done.", ""]
     options = plan.options.describe()
