@@ -111,6 +111,7 @@ def test_the_adroitdex_comparison_leaves_out_the_student_and_sets_the_paper_adro
     assert plan.runs[1].job.config.env.robot == "adroit"
     assert list(plan.comparisons[0].learners) == ["expert", "myodex"] and plan.comparisons[0].paper == PAPER_ADROITDEX
     assert "no distilled student (--no-student)" in options.describe()
+    assert plan.title == "1. Transfer on unseen tasks: experts from scratch vs fine-tuned AdroitDex (on the Adroit)"
     multitask = plan_experiment("multitask", tasks="mouse-lift", options=PlanOptions(prior="../prior", student=False))
     assert [r.name for r in multitask.runs] == ["eval-prior-myodex14-multi-task"] and multitask.robot == "myohand"
     with pytest.raises(ValueError, match="--teachers are the experts of the distilled student, which --no-student"):

@@ -12,7 +12,7 @@ import numpy as np
 
 from myodex.env.config import EnvConfig
 from myodex.experiments.runner import plan_status, read_plan
-from myodex.experiments.specs import PAPER_FINETUNE, PAPER_MILESTONES, SPECS, Comparison, Plan
+from myodex.experiments.specs import PAPER_FINETUNE, PAPER_MILESTONES, Comparison, Plan
 from myodex.rl.run_dir import RunDirectory
 
 SOLVED_AT = EnvConfig().solved_success
@@ -277,8 +277,7 @@ def write_report(root: str | Path, out: str | Path) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     states = plan_status(root, plan)
     missing = [name for name, state in states.items() if state != "done"]
-    on_robot = "" if plan.robot == "myohand" else f" (on the {plan.robot.capitalize()}: the prior is {plan.prior_name})"
-    lines = [f"# {SPECS[plan.spec].title}{on_robot}", "",
+    lines = [f"# {plan.title}", "",
              f"Run root `{root}`; recipe `{plan.recipe}`; " + _budget_sentence(plan)
              + f"{len(plan.runs) - len(missing)}/{len(plan.runs)} runs done.", ""]
     options = plan.options.describe()

@@ -132,6 +132,16 @@ class Plan:
         """What the paper calls the prior on this robot."""
         return "AdroitDex" if self.robot == "adroit" else "MyoDex"
 
+    @property
+    def title(self) -> str:
+        """The spec's title naming this root's learners: no student under --no-student, the prior by its name."""
+        title = SPECS[self.spec].title
+        if not self.options.student:
+            title = title.replace(" vs fine-tuned student", "").replace(" vs the student", "")
+        if self.robot != "myohand":
+            title = title.replace("MyoDex", self.prior_name) + f" (on the {self.robot.capitalize()})"
+        return title
+
     def add(self, run: Run) -> str:
         if run.name not in {r.name for r in self.runs}:
             self.runs.append(run)
