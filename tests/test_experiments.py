@@ -112,8 +112,11 @@ def test_the_adroitdex_comparison_leaves_out_the_student_and_sets_the_paper_adro
     assert list(plan.comparisons[0].learners) == ["expert", "myodex"] and plan.comparisons[0].paper == PAPER_ADROITDEX
     assert "no distilled student (--no-student)" in options.describe()
     assert plan.title == "1. Transfer on unseen tasks: experts from scratch vs fine-tuned AdroitDex (on the Adroit)"
+    assert plan_experiment("transfer", tasks="mouse-lift").title == (
+        "1. Transfer on unseen tasks: experts from scratch vs fine-tuned student vs fine-tuned MyoDex")
     multitask = plan_experiment("multitask", tasks="mouse-lift", options=PlanOptions(prior="../prior", student=False))
     assert [r.name for r in multitask.runs] == ["eval-prior-myodex14-multi-task"] and multitask.robot == "myohand"
+    assert multitask.title == "2. Multi-task comparison on myodex14: MyoDex"
     with pytest.raises(ValueError, match="--teachers are the experts of the distilled student, which --no-student"):
         plan_experiment("transfer", tasks="mouse-lift", options=PlanOptions(teachers=("../a",), student=False))
 

@@ -134,13 +134,10 @@ class Plan:
 
     @property
     def title(self) -> str:
-        """The spec's title naming this root's learners: no student under --no-student, the prior by its name."""
-        title = SPECS[self.spec].title
-        if not self.options.student:
-            title = title.replace(" vs fine-tuned student", "").replace(" vs the student", "")
-        if self.robot != "myohand":
-            title = title.replace("MyoDex", self.prior_name) + f" (on the {self.robot.capitalize()})"
-        return title
+        """The spec's title naming this root's learners: the prior by its name, no student under --no-student."""
+        spec = SPECS[self.spec]
+        title = spec.title.format(prior=self.prior_name, student=spec.student_in_title if self.options.student else "")
+        return title if self.robot == "myohand" else f"{title} (on the {self.robot.capitalize()})"
 
     def add(self, run: Run) -> str:
         if run.name not in {r.name for r in self.runs}:
@@ -214,7 +211,8 @@ def _three_learners(b: _Builder, pretrain_tasks: str, tasks: list[str]) -> str:
     returns the prior."""
     prior = b.prior(pretrain_tasks)
     student = b.student(pretrain_tasks) if b.options.student else None
-    learners: dict[str, dict[str, str]] = {"expert": {}, **({"student": {}} if student else {}), "myodex": {}}
+    names = ("expert", "student", "myodex") if student else ("expert", "myodex")
+    learners: dict[str, dict[str, str]] = {name: {} for name in names}
     for t in tasks:  # run task by task, so that a root run part of the way has every learner on its first tasks
         learners["myodex"][t] = b.finetune_from("myodex", prior, t)
         learners["expert"][t] = b.expert(t)
@@ -288,18 +286,20 @@ def _smoke(b: _Builder, tasks: list[str]) -> None:
 @dataclass(frozen=True)
 class Spec:
     name: str
-    title: str
+    title: str  # "{prior}": the prior's name on the plan's robot; "{student}": student_in_title, or "" without one
     default_tasks: str
     build: Callable[[_Builder, list[str]], None]
     base_scale: float = 1.0  # smoke: budgets are "paper x scale x base_scale"
     default_scale: float = 0.01
     run_options: dict[str, Any] = field(default_factory=dict)  # TrainConfig fields of every train / finetune run
     ppo: tuple[str, ...] = ()  # PPOConfig overrides of every train / finetune run
+    student_in_title: str = ""  # the words of the title naming the distilled student
 
 SPECS: dict[str, Spec] = {s.name: s for s in (
-    Spec("transfer", "1. Transfer on unseen tasks: experts from scratch vs fine-tuned student vs fine-tuned MyoDex",
-         "ood43", _transfer),
-    Spec("multitask", "2. Multi-task comparison on myodex14: MyoDex vs the student", "myodex14", _multitask),
+    Spec("transfer", "1. Transfer on unseen tasks: experts from scratch{student} vs fine-tuned {prior}", "ood43",
+         _transfer, student_in_title=" vs fine-tuned student"),
+    Spec("multitask", "2. Multi-task comparison on myodex14: {prior}{student}", "myodex14", _multitask,
+         student_in_title=" vs the student"),
     Spec("checkpoints", "3. Prior checkpoint ablation: priors at 2.5k, 7.5k, 12.5k, 37.5k iterations", "paper57", _checkpoints),
     Spec("num-tasks", "4. Number of pre-training tasks: priors on 6, 14, 18 tasks", "heldout39", _num_tasks),
     Spec("diversity", "5. Task diversity: priors on the diverse vs the homogeneous alternative sets", "diversity-heldout", _diversity),
