@@ -12,7 +12,7 @@ the object (contact sensors) when the carry starts and the mean grip term while 
 two fingers on the object).
 
     python benchmarks/adroit_scripted_grasp.py [--tasks duck-lift,stamp-stamp1,mug-drink3,cup-drink1] \
-        [--squeeze 0.3] [--synthesis v2] [--grasp synthesised|retargeted] [--adroit-arm tcdm|stiff] [--adroit-fingers tcdm|stiff] [--contact-model M] [--trace TASK] \
+        [--squeeze 0.3] [--synthesis v2] [--grasp synthesised|retargeted] [--adroit-arm tcdm|stiff] [--adroit-fingers tcdm|stiff] [--contact-model M] [--noslip-iterations N] [--trace TASK] \
         [--out FILE]
 
 ``--grasp retargeted`` scripts a different grasp: the MyoHand's synthesised grasp (the same ``--synthesis`` version,
@@ -20,7 +20,8 @@ the one its learners lift with) retargeted onto the Adroit by ``env.retarget.ret
 (about 10-15 s per task); the default ``synthesised`` is the Adroit's own search from its retargeted pre-grasp.
 ``--adroit-arm stiff`` runs the same script on the stiffer arm servos (``PhysicsConfig.adroit_arm``), ``--adroit-fingers
 stiff`` on the stiffer, torque-capped finger servos (``PhysicsConfig.adroit_fingers``), ``--contact-model`` on another
-hand-object contact model (``PhysicsConfig.contact_model``: more friction, an elliptic cone).
+hand-object contact model (``PhysicsConfig.contact_model``: more friction, an elliptic cone), ``--noslip-iterations``
+with other no-slip solver passes (``PhysicsConfig.noslip_iterations``; the scene's 20 by default).
 ``--trace TASK`` also prints that task's script step by step: the object's height above its rest, the palm's
 distance from the object, the digits touching it, the hand's total normal force on it and the largest
 hand servo torque, to see where a grasp is lost.
@@ -147,11 +148,13 @@ def main() -> None:
     parser.add_argument("--adroit-arm", default=PhysicsConfig().adroit_arm, choices=AdroitArm.__args__)
     parser.add_argument("--adroit-fingers", default=PhysicsConfig().adroit_fingers, choices=AdroitFingers.__args__)
     parser.add_argument("--contact-model", default=PhysicsConfig().contact_model, choices=tuple(scene.CONTACT_MODELS))
+    parser.add_argument("--noslip-iterations", type=int, default=PhysicsConfig().noslip_iterations,
+                        help="MuJoCo no-slip solver passes (default: the scene's)")
     parser.add_argument("--trace", default=None, metavar="TASK", help="also print this task's script step by step")
     parser.add_argument("--out", default=None, help="write the JSON record here (default: nowhere)")
     args = parser.parse_args()
     physics = PhysicsConfig(adroit_arm=args.adroit_arm, adroit_fingers=args.adroit_fingers,
-                            contact_model=args.contact_model)
+                            contact_model=args.contact_model, noslip_iterations=args.noslip_iterations)
     rows = [scripted(task, args.squeeze, args.synthesis, physics, trace=task.name == args.trace, grasp_source=args.grasp)
             for task in resolve_tasks(args.tasks)]
     print(f"Adroit ({args.adroit_arm} arm, {args.adroit_fingers} fingers), scripted grasp ({args.grasp} {args.synthesis}, "

@@ -232,6 +232,25 @@ def test_v2_grasp_synthesis_keeps_the_adroit_fingers_apart_and_inside_their_tend
         EnvConfig(grasp_synthesis="v9")
 
 
+def test_lift_tested_grasp_lifts_what_the_kinematic_grasp_pushes_away(monkeypatch):
+    """mouse-lift: v2's grasp, closed from the pre-grasp and raised, leaves the mouse on the table; the lift test's
+    search (four iterations here, ten in v6) finds targets that raise it, and moves only the robot's joints."""
+    from myodex.env import lift_test
+    from myodex.env.grasp_synthesis import synthesised_grasp
+
+    monkeypatch.setitem(lift_test.SEARCH, "iterations", 4)
+    physics_config = physics.PhysicsConfig(adroit_arm="stiff", adroit_fingers="stiff", contact_model="elliptic-friction1.5")
+    v2 = synthesised_grasp("mouse-lift", physics_config, ADROIT.pregrasp, "adroit", version="v2")[0]
+    tested, parts = lift_test.lift_tested_grasp("mouse-lift", physics_config, ADROIT.pregrasp, "adroit", v2)
+    assert parts["kinematic_lift_cm"] < 0.5 and parts["lift_cm"] > 3.0 and parts["push_cm"] < 2.0
+    dofs = ROBOTS["adroit"].robot_dofs
+    assert np.abs(tested[:dofs] - v2[:dofs]).max() > 0.01 and np.array_equal(tested[dofs:], v2[dofs:])
+    with pytest.raises(ValueError, match="driven by muscles"):
+        lift_test.lift_tested_grasp("mouse-lift", physics.PhysicsConfig(), "retargeted", "myohand", v2)
+    with pytest.raises(ValueError, match="use robot='adroit', or v1-v5"):
+        EnvConfig(grasp_synthesis="v6")
+
+
 def test_object_following_arm_carries_the_adroit_hand_on_its_rotated_mount():
     """The Adroit's forearm is mounted turned 90 degrees about z: the arm joints that carry its palm rigidly
     with the reference object keep the palm fixed in the object's frame (``object_following_arm``)."""

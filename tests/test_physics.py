@@ -121,6 +121,16 @@ def test_physics_options_are_settable_and_checked():
     with pytest.raises(ValueError, match="contact_model must be one of"):
         apply_overrides(EnvConfig(), ["contact_model=sticky"])
     assert override(EnvConfig(), {"object_collision": "myosuite"}).physics.object_collision == "myosuite"
+    assert apply_overrides(EnvConfig(), ["noslip_iterations=0"]).physics.noslip_iterations == 0
+    with pytest.raises(ValueError, match="noslip_iterations must be None"):
+        apply_overrides(EnvConfig(), ["noslip_iterations=-1"])
+
+
+def test_noslip_iterations_default_to_the_scene_and_are_overridable():
+    assert physics.load_model("duck", robot="adroit").opt.noslip_iterations == 20  # gymnasium-robotics' scene
+    assert physics.load_model("duck").opt.noslip_iterations == 0  # myosuite's
+    assert physics.load_model("duck", PhysicsConfig(noslip_iterations=0), robot="adroit").opt.noslip_iterations == 0
+    assert physics.load_model("duck", PhysicsConfig(noslip_iterations=5)).opt.noslip_iterations == 5
 
 
 @pytest.mark.parametrize("collision", ["contact", "myosuite"])

@@ -17,7 +17,8 @@ has the measurements behind every default here):
   friction constraints then let a pinch creep and slip. ``"impratio10"`` (the default, chosen by the
   grip test in docs/environment.md) keeps friction 1, within published finger-pad values, and makes
   the friction constraints 10x stiffer than the normal ones; ``"elliptic"`` holds better at about twice
-  the simulation cost; ``"myosuite"`` is as shipped.
+  the simulation cost; ``"myosuite"`` is as shipped. ``noslip_iterations`` sets MuJoCo's no-slip solver passes
+  (the Adroit scene ships 20, the MyoHand 0): under the elliptic cone the Adroit's pinch holds without them.
 
 - ``object_mass``: each object's mass and inertia sum its visual mesh (MuJoCo's default density, 1000
   kg/m^3, over the volume its default "legacy" mesh inertia computes) and its convex decomposition (density
@@ -86,10 +87,15 @@ class PhysicsConfig:
     max_hull_vertices: int = 0  # >0: cap the convex hulls of the object's collision meshes (MuJoCo maxhullvert)
     adroit_arm: AdroitArm = "tcdm"  # the Adroit's arm servos: TCDM's, or stiffer ones that follow a moving target
     adroit_fingers: AdroitFingers = "tcdm"  # the Adroit's finger servos: TCDM's kp 1, or kp 10 capped at 1 N m
+    # MuJoCo's no-slip solver passes; None keeps the scene's (the Adroit's 20 from gymnasium-robotics, the MyoHand's 0).
+    # 0 on the Adroit with the elliptic cone: the same scripted pinch, 2.6x the closed-hand step rate (docs/adroit.md).
+    noslip_iterations: int | None = None
 
     def __post_init__(self):
         if self.max_hull_vertices and self.max_hull_vertices < 4:
             raise ValueError("max_hull_vertices must be 0 (no cap) or at least 4")
+        if self.noslip_iterations is not None and self.noslip_iterations < 0:
+            raise ValueError(f"noslip_iterations must be None (the scene's) or >= 0, got {self.noslip_iterations}")
         for name, options in (("arm_dynamics", ArmDynamics.__args__), ("contact_model", tuple(CONTACT_MODELS)),
                               ("object_collision", ObjectCollision.__args__), ("object_mass", ObjectMass.__args__),
                               ("adroit_arm", AdroitArm.__args__), ("adroit_fingers", AdroitFingers.__args__)):
@@ -122,6 +128,8 @@ def load_model(object_name: str, physics: PhysicsConfig = PhysicsConfig(), robot
         hand.stiffen_fingers(spec)
     if CONTACT_MODELS[physics.contact_model] is not None:
         _grip_contacts(spec, object_name, CONTACT_MODELS[physics.contact_model])
+    if physics.noslip_iterations is not None:
+        spec.option.noslip_iterations = physics.noslip_iterations
     add_contact_sensors(spec, object_name, hand.grip_digits, hand.table_body)
     return spec.compile()
 

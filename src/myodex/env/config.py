@@ -7,7 +7,7 @@ from typing import Literal
 
 import numpy as np
 
-from myodex.env.grasp_synthesis import SYNTHESIS_VERSIONS
+from myodex.env.grasp_synthesis import LIFT_TESTED_VERSIONS, SYNTHESIS_VERSIONS
 from myodex.physics import PhysicsConfig
 from myodex.robots import DEFAULT_ROBOT, ROBOTS
 
@@ -141,8 +141,9 @@ class EnvConfig:
     # the option resume with the same starts), "v2" (opposition from surface normals, hand self-contacts, tendon limits)
     # "v3" (v2 with the arm held at the pre-grasp: starts on the way there leave the arm where action 0 holds it), "v4"
     # (v2 with an undefined surface normal, a digit within 0.01 mm of the object, counted as no opposition) or "v5"
-    # (v4 searched again from other seeds while its grasp has no net thumb-finger opposition)
-    grasp_synthesis: Literal["v1", "v2", "v3", "v4", "v5"] = "v1"
+    # (v4 searched again from other seeds while its grasp has no net thumb-finger opposition); "v6" (position servos:
+    # v2's grasp moved until a simulated close-and-lift from the pre-grasp holds the object, env/lift_test.py)
+    grasp_synthesis: Literal["v1", "v2", "v3", "v4", "v5", "v6"] = "v1"
     grasp_levels: int = 4  # grasp_init starts 1/n, 2/n, ..., all of the way to the grasp
     # How grasp_init picks a level: "uniform"; or "frontier", a reverse curriculum (Florensa et al. 2017):
     # most of those starts at the levels just below the lowest one the policy already lifts from, so the
@@ -227,6 +228,9 @@ class EnvConfig:
         if self.grasp_synthesis not in SYNTHESIS_VERSIONS:
             raise ValueError(f"grasp_synthesis must be one of {', '.join(map(repr, SYNTHESIS_VERSIONS))}, "
                              f"got {self.grasp_synthesis!r}")
+        if self.grasp_synthesis in LIFT_TESTED_VERSIONS and ROBOTS[self.robot].muscles:
+            raise ValueError(f"grasp_synthesis={self.grasp_synthesis!r} lift-tests offsets of position servos' targets; "
+                             "the MyoHand's hand is driven by muscles: use robot='adroit', or v1-v5")
         if self.grasp_schedule not in ("uniform", "frontier"):
             raise ValueError(f"grasp_schedule must be 'uniform' or 'frontier', got {self.grasp_schedule!r}")
         if self.grasp_target not in ("demonstrated", "synthesised"):

@@ -42,8 +42,11 @@ POSTURE_WEIGHT = 0.01  # per rad^2 from the start posture: among equal grasps, t
 # until the best grasp so far has net opposition (its two thumb-finger cosines sum below 0), RESTARTS searches at most,
 # the lowest cost kept: from seed 0 v4's mouse grasp has thumb and middle finger on the same side (cosines 0.82 /
 # -0.17), from seed 1 they oppose (-0.32 / -0.76). Where the first search's grasp is opposed, v5's is v4's exactly.
-# docs/environment.md has the measurements.
-SYNTHESIS_VERSIONS = ("v1", "v2", "v3", "v4", "v5")
+# docs/environment.md has the measurements. "v6" (thirty-seventh): v2's grasp moved by a simulated close-and-lift
+# (env/lift_test.py; position servos only): from the pre-grasp, v2's grasps close on the Adroit's duck and carry it but
+# push the toothpaste, the mouse and the flashlight away (docs/adroit.md, "Lift-tested grasps").
+SYNTHESIS_VERSIONS = ("v1", "v2", "v3", "v4", "v5", "v6")
+LIFT_TESTED_VERSIONS = {"v6": "v2"}  # version -> the kinematic version whose grasp the lift test starts from
 NORMAL_VERSIONS = ("v2", "v3", "v4", "v5")  # opposition from surface normals, self-contacts, tendon limits
 UNDEFINED_NORMAL_UNOPPOSED = ("v4", "v5")  # an undefined normal scores as a same-side pair (cosine 1), not as 0
 RESTART_VERSIONS = ("v5",)
@@ -150,6 +153,15 @@ def synthesised_grasp(task_name: str, physics, pregrasp: str, robot: str = "myoh
     from myodex.robots import get_robot
     from myodex.tasks import get_task
 
+    if version in LIFT_TESTED_VERSIONS:
+        from myodex.env.lift_test import lift_tested_grasp
+
+        kinematic = LIFT_TESTED_VERSIONS[version]
+        grasp = synthesised_grasp(task_name, physics, pregrasp, robot, seed, kinematic)[0]
+        tested, lift = lift_tested_grasp(task_name, physics, pregrasp, robot, grasp, seed)
+        model = scene.load_model(get_task(task_name).object, physics, robot)
+        cost = GraspCost(model, tested, model.body(get_task(task_name).object).id, get_robot(robot), kinematic)
+        return tested, {**cost(tested[:get_robot(robot).robot_dofs])[1], **lift}
     task, hand = get_task(task_name), get_robot(robot)
     model = scene.load_model(task.object, physics, robot)
     start = demonstrated_grasp(task_name, physics, pregrasp) if hand.muscles else robot_start(task_name, physics, pregrasp, robot)

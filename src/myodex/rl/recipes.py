@@ -181,6 +181,10 @@ _ADROIT_GRASP_ARM = _ADROIT_GRASP + ("adroit_arm=stiff", "arm_action=grasp")
 # fingers lift it 0.5 cm), with the MyoHand default's in-range carry and exploration (the arm's std 0.05, all annealed
 # to 0.05 from 1M samples). Screened on duck-lift: it holds the duck still from 164k samples (docs/adroit.md).
 _ADROIT_GRIP = _ADROIT_GRASP_ARM + ("adroit_fingers=stiff", "arm_path=in-range")
+# And action 0 a grasp that has been tried: the hand closes on its grasp (hand_action=grasp) moved by a simulated
+# close-and-lift (grasp_synthesis=v6), on the elliptic cone with friction 1.5 (the contacts on which the scripted
+# pinch holds the duck through the carry, and the first Adroit learner carried it; docs/adroit.md).
+_ADROIT_GRIP_LIFT = _ADROIT_GRIP + ("contact_model=elliptic-friction1.5", "hand_action=grasp", "grasp_synthesis=v6")
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("paper", "the paper's PPO and reward (TCDM where it is silent) on myodex's physics defaults"),
@@ -274,6 +278,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("adroit-grip", "'adroit-grasp-arm' on stiffer, torque-capped finger servos (adroit_fingers=stiff) with the "
                           "MyoHand default's in-range carry and exploration decay", env=_ADROIT_GRIP,
            ppo=_REACH_PPO_ANNEALED),
+    Recipe("adroit-grip-lift", "'adroit-grip' with a lift-tested grasp at action 0: the hand closes on it "
+                               "(hand_action=grasp, grasp_synthesis=v6), on the elliptic cone with friction 1.5",
+           env=_ADROIT_GRIP_LIFT, ppo=_REACH_PPO_ANNEALED),
     Recipe("adroit-plan", "'adroit-grasp-arm' from a behaviour clone of an open-loop plan of each task (myodex plan: "
                           "CEM from the pre-grasp, the +0.2 finger-flexion bias), exploration std 0.05 around it",
            env=_ADROIT_GRASP_ARM, ppo=_HARDER_UPDATES + ("log_std_init=-3.0",), plan_demonstrations=True),
