@@ -185,6 +185,10 @@ _ADROIT_GRIP = _ADROIT_GRASP_ARM + ("adroit_fingers=stiff", "arm_path=in-range")
 # close-and-lift (grasp_synthesis=v6), on the elliptic cone with friction 1.5 (the contacts on which the scripted
 # pinch holds the duck through the carry, and the first Adroit learner carried it; docs/adroit.md).
 _ADROIT_GRIP_LIFT = _ADROIT_GRIP + ("contact_model=elliptic-friction1.5", "hand_action=grasp", "grasp_synthesis=v6")
+# Exploration small enough that the noisy policy still carries as action 0 does: white noise of std 0.2 / 0.05 on
+# the hand / arm actions takes the flashlight off the table 1 step per episode where action 0 carries it 36, std
+# 0.02 / 0.002 keeps 17 (the duck 54 of 54); the std capped there throughout (docs/adroit.md, "Lift-tested grasps").
+_QUIET_CARRY_PPO = _REACH_PPO_ANNEALED + ("log_std_init=-3.9", "arm_log_std_init=-6.2", "final_log_std=-3.9")
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("paper", "the paper's PPO and reward (TCDM where it is silent) on myodex's physics defaults"),
@@ -281,6 +285,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("adroit-grip-lift", "'adroit-grip' with a lift-tested grasp at action 0: the hand closes on it "
                                "(hand_action=grasp, grasp_synthesis=v6), on the elliptic cone with friction 1.5",
            env=_ADROIT_GRIP_LIFT, ppo=_REACH_PPO_ANNEALED),
+    Recipe("adroit-grip-lift-quiet", "'adroit-grip-lift' with quiet exploration, std 0.02 on the hand's actions and "
+                                     "0.002 on the arm's, not decayed: 0.2 / 0.05 breaks the lift-tested carries, "
+                                     "this keeps them (docs/adroit.md)", env=_ADROIT_GRIP_LIFT, ppo=_QUIET_CARRY_PPO),
     Recipe("adroit-plan", "'adroit-grasp-arm' from a behaviour clone of an open-loop plan of each task (myodex plan: "
                           "CEM from the pre-grasp, the +0.2 finger-flexion bias), exploration std 0.05 around it",
            env=_ADROIT_GRASP_ARM, ppo=_HARDER_UPDATES + ("log_std_init=-3.0",), plan_demonstrations=True),
