@@ -88,7 +88,7 @@ class PhysicsConfig:
     adroit_arm: AdroitArm = "tcdm"  # the Adroit's arm servos: TCDM's, or stiffer ones that follow a moving target
     adroit_fingers: AdroitFingers = "tcdm"  # the Adroit's finger servos: TCDM's kp 1, or kp 10 capped at 1 N m
     # MuJoCo's no-slip solver passes; None keeps the scene's (the Adroit's 20 from gymnasium-robotics, the MyoHand's 0).
-    # 0 on the Adroit with the elliptic cone: the same scripted pinch, 2.6x the closed-hand step rate (docs/adroit.md).
+    # 0 on the Adroit with the elliptic cone: the same scripted pinch, fewer solver passes (benchmarks/adroit_contact_cost.py).
     noslip_iterations: int | None = None
 
     def __post_init__(self):
