@@ -437,8 +437,8 @@ def test_v3_grasp_synthesis_keeps_the_arm_at_the_pregrasp_at_every_start_level(m
     finally:
         for cache in (grasp_synthesis.synthesised_grasp, grasp_starts):
             cache.cache_clear()
-    with pytest.raises(ValueError, match="'v5'"):
-        EnvConfig(grasp_synthesis="v6")
+    with pytest.raises(ValueError, match="'v6'"):
+        EnvConfig(grasp_synthesis="v7")
 
 
 def test_v4_grasp_synthesis_counts_an_undefined_surface_normal_as_no_opposition():
