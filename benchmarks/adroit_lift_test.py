@@ -18,7 +18,7 @@ import numpy as np
 
 from myodex.bench import write_record
 from myodex.env import EnvConfig, MyoDexVecEnv
-from myodex.env.grasp_synthesis import synthesised_grasp
+from myodex.env.grasp_synthesis import LIFT_TESTED_VERSIONS, synthesised_grasp
 from myodex.overrides import apply_overrides
 from myodex.rl.recipes import RECIPES
 from myodex.tasks import resolve_tasks
@@ -43,15 +43,16 @@ def main() -> None:
     parser.add_argument("--out", default=None, help="write the JSON record here (default: nowhere)")
     args = parser.parse_args()
     tested = apply_overrides(EnvConfig(), list(RECIPES[args.recipe].env) + list(PLAIN_START))
-    if tested.robot != "adroit" or tested.grasp_synthesis != "v6":
-        raise SystemExit(f"--recipe {args.recipe} is not a lift-tested Adroit recipe (robot=adroit, grasp_synthesis=v6)")
-    kinematic = apply_overrides(tested, ["grasp_synthesis=v2"])
+    if tested.robot != "adroit" or tested.grasp_synthesis not in LIFT_TESTED_VERSIONS:
+        raise SystemExit(f"--recipe {args.recipe} is not a lift-tested Adroit recipe (robot=adroit, grasp_synthesis "
+                         f"one of {sorted(LIFT_TESTED_VERSIONS)})")
+    kinematic = apply_overrides(tested, [f"grasp_synthesis={LIFT_TESTED_VERSIONS[tested.grasp_synthesis]}"])
     rows = []
     print(f"Adroit, {args.recipe} (pre-grasp start, full weight): the lift test (cm) and one episode of action 0")
     print(f"{'task':18s} {'v2 lift':>8s} {'v6 lift':>8s} {'push':>6s} | {'action 0, v2: S, max lift, off table':>38s} | "
           f"{'v6: S, max lift, off table':>28s}")
     for task in resolve_tasks(args.tasks):
-        parts = synthesised_grasp(task.name, tested.physics, tested.pregrasp, "adroit", version="v6")[1]
+        parts = synthesised_grasp(task.name, tested.physics, tested.pregrasp, "adroit", version=tested.grasp_synthesis)[1]
         before, after = action_zero(task.name, kinematic), action_zero(task.name, tested)
         row = {"task": task.name, **{k: parts[k] for k in ("kinematic_lift_cm", "lift_cm", "push_cm")},
                **{f"{name}_{k}": m[k] for name, m in (("v2", before), ("v6", after))

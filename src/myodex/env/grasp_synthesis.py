@@ -153,17 +153,16 @@ def synthesised_grasp(task_name: str, physics, pregrasp: str, robot: str = "myoh
     from myodex.robots import get_robot
     from myodex.tasks import get_task
 
-    if version in LIFT_TESTED_VERSIONS:
+    task, hand = get_task(task_name), get_robot(robot)
+    model = scene.load_model(task.object, physics, robot)
+    if version in LIFT_TESTED_VERSIONS:  # the kinematic version's grasp, moved by the lift test, scored by its cost
         from myodex.env.lift_test import lift_tested_grasp
 
         kinematic = LIFT_TESTED_VERSIONS[version]
         grasp = synthesised_grasp(task_name, physics, pregrasp, robot, seed, kinematic)[0]
         tested, lift = lift_tested_grasp(task_name, physics, pregrasp, robot, grasp, seed)
-        model = scene.load_model(get_task(task_name).object, physics, robot)
-        cost = GraspCost(model, tested, model.body(get_task(task_name).object).id, get_robot(robot), kinematic)
-        return tested, {**cost(tested[:get_robot(robot).robot_dofs])[1], **lift}
-    task, hand = get_task(task_name), get_robot(robot)
-    model = scene.load_model(task.object, physics, robot)
+        cost = GraspCost(model, tested, model.body(task.object).id, hand, kinematic)
+        return tested, {**cost(tested[:hand.robot_dofs])[1], **lift}
     start = demonstrated_grasp(task_name, physics, pregrasp) if hand.muscles else robot_start(task_name, physics, pregrasp, robot)
     hand_only = version in HAND_ONLY_VERSIONS
     if hand_only and hand.muscles:  # the demonstrated hand on the pre-grasp arm, out of the object

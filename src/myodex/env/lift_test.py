@@ -84,9 +84,7 @@ def lift_tested_grasp(task_name: str, physics, pregrasp: str, robot: str, grasp:
     kinematic = (0.0, np.zeros(dofs), 0.0, 0.0)  # the kinematic grasp's (score, offset, lift, push)
     for iteration in range(SEARCH["iterations"]):
         offsets = mean + std * rng.standard_normal((population, dofs))
-        offsets[0] = mean
-        if iteration == 0:
-            offsets[0] = 0.0  # the kinematic grasp itself, always a candidate
+        offsets[0] = mean  # the mean itself: at iteration 0 the kinematic grasp
         offsets = np.clip(grasp[None, :dofs] + offsets, *batch.backend.models[0].jnt_range[:dofs].T) - grasp[None, :dofs]
         score, lift, push = close_and_lift(offsets)
         if iteration == 0:
