@@ -267,6 +267,31 @@ def test_a_failed_run_blocks_its_dependents_only(tmp_path):
     assert json.loads((tmp_path / "independent" / "run.json").read_text())["kind"] == "train"
 
 
+def test_only_runs_the_matching_runs_and_what_they_depend_on(tmp_path):
+    """`experiment run --only PATTERNS`: e.g. the experts from scratch now, the fine-tunings once the prior is
+    trained; a dependency of a selected run runs too, the rest stay pending, and a pattern matching nothing is
+    refused before anything runs."""
+    from myodex.experiments.jobs import EvalJob
+    from myodex.experiments.runner import select_runs
+
+    plan = Plan("custom", 1.0, ["mouse-lift"], runs=[
+        Run("prior", EvalJob("missing.zip", out="prior/eval.json")),
+        Run("ft-a", EvalJob("prior"), ("prior",)),
+        Run("expert-a", EvalJob("missing.zip", out="expert-a/eval.json")),
+    ])
+    assert select_runs(plan) == {"prior", "ft-a", "expert-a"}
+    assert select_runs(plan, ["ft-*"]) == {"ft-a", "prior"}
+    assert select_runs(plan, ["expert-*", "nothing"]) == {"expert-a"}
+    with pytest.raises(ValueError, match="--only ft-b matches no run of custom; its 3 runs are prior, ft-a"):
+        select_runs(plan, ["ft-b"])
+    messages = []
+    states = run_plan(plan, tmp_path, log=messages.append, only=["expert-*"])
+    assert states["expert-a"] == "failed" and states["prior"] == states["ft-a"] == "pending"
+    assert not (tmp_path / "prior").exists() and "(1 selected by --only)" in messages[0]
+    states = run_plan(plan, tmp_path, log=messages.append, only=["ft-*"])
+    assert states == {"prior": "failed", "ft-a": "blocked", "expert-a": "failed"}
+
+
 def test_an_interrupted_run_is_pending_again(tmp_path):
     run = Run("r", _tiny_train_job())
     (tmp_path / "r").mkdir()

@@ -305,12 +305,16 @@ def _root_relative(path: str, root: Path, flag: str) -> str:
 
 
 def _cmd_experiment_run(args: argparse.Namespace) -> int:
-    from myodex.experiments.runner import run_plan
+    from myodex.experiments.runner import run_plan, select_runs
 
     root, plan = _experiment_plan(args)
-    states = run_plan(plan, root, workers=args.workers, ray_address=args.ray_address)
+    only = args.only.split(",") if args.only else ()
+    selected = select_runs(plan, only)  # a pattern matching nothing is named before anything runs
+    states = run_plan(plan, root, workers=args.workers, ray_address=args.ray_address, only=only)
+    states = {name: state for name, state in states.items() if name in selected}
     counts = {s: sum(v == s for v in states.values()) for s in ("done", "failed", "blocked")}
-    print(f"{root}: {counts['done']}/{len(states)} done, {counts['failed']} failed, {counts['blocked']} blocked")
+    print(f"{root}: {counts['done']}/{len(states)} done, {counts['failed']} failed, {counts['blocked']} blocked"
+          + (f" (of the {len(selected)} runs --only selects)" if only else ""))
     return 0 if counts["done"] == len(states) else 1
 
 
@@ -593,6 +597,9 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "run":
             command.add_argument("--workers", type=int, default=1, help="runs at once (each gets cores / workers threads)")
             command.add_argument("--ray-address", help="run on Ray: a cluster address, or 'local' to start Ray here")
+            command.add_argument("--only", metavar="PATTERNS",
+                                 help="comma list of run-name patterns (e.g. 'expert-*') to run now, with what they "
+                                      "depend on; the other runs wait (see `experiment status`)")
         else:
             command.add_argument("--json", action="store_true")
         command.set_defaults(func=func)

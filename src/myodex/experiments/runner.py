@@ -20,8 +20,9 @@ import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import asdict
+from fnmatch import fnmatch
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 from myodex.experiments.jobs import job_from_dict, job_to_dict, store_job
 from myodex.experiments.specs import Comparison, Evaluation, Plan, PlanOptions, Run
@@ -143,19 +144,25 @@ def _write_status(root: Path, run: Run, state: str, **extra) -> None:
 
 
 def run_plan(plan: Plan, root: str | Path, workers: int = 1, ray_address: str | None = None,
-             log: Callable[[str], None] = print) -> dict[str, str]:
-    """Run everything not done yet; returns the final state of every run."""
+             log: Callable[[str], None] = print, only: Sequence[str] = ()) -> dict[str, str]:
+    """Run everything not done yet; returns the final state of every run.
+
+    ``only``: name patterns (``fnmatch``, e.g. ``expert-*``) of the runs to run now, with the runs they
+    depend on; the others keep their state (e.g. the experts from scratch while the prior trains elsewhere).
+    """
     root = Path(root).resolve()
+    selected = select_runs(plan, only)
     write_manifest(root, plan)
     threads = max(1, usable_cores() // workers)
     launch, stop = _ray_launcher(ray_address, root, threads) if ray_address else _local_launcher(root, threads)
     states = plan_status(root, plan)
     for name, state in states.items():
-        if state == "running":
+        if state == "running" and name in selected:
             raise RuntimeError(f"{root / name} is being run by another runner (status.json); wait for it or stop it")
-    pending = [r for r in plan.runs if states[r.name] != "done"]
-    log(f"{plan.spec} at scale {plan.scale:g}: {len(plan.runs)} runs, {len(plan.runs) - len(pending)} already done, "
-        f"{workers} worker(s){' on Ray' if ray_address else ''}")
+    pending = [r for r in plan.runs if r.name in selected and states[r.name] != "done"]
+    chosen = f" ({len(selected)} selected by --only)" if only else ""
+    log(f"{plan.spec} at scale {plan.scale:g}: {len(plan.runs)} runs{chosen}, "
+        f"{len(selected) - len(pending)} of them already done, {workers} worker(s){' on Ray' if ray_address else ''}")
     with ThreadPoolExecutor(max_workers=workers) as pool:
         try:
             _schedule(root, pending, states, pool, launch, workers, log)
@@ -163,6 +170,25 @@ def run_plan(plan: Plan, root: str | Path, workers: int = 1, ray_address: str | 
             stop()
             raise
     return states
+
+
+def select_runs(plan: Plan, only: Sequence[str] = ()) -> set[str]:
+    """The names of the runs matching any of ``only`` (every run if empty) and of everything they depend on."""
+    if not only:
+        return {run.name for run in plan.runs}
+    by_name = {run.name: run for run in plan.runs}
+    todo = [name for name in by_name if any(fnmatch(name, pattern) for pattern in only)]
+    if not todo:
+        names = ", ".join(list(by_name)[:6])
+        raise ValueError(f"--only {','.join(only)} matches no run of {plan.spec}; its {len(by_name)} runs are "
+                         f"{names}, ... (`myodex experiment status {plan.spec}` lists them)")
+    selected: set[str] = set()
+    while todo:
+        name = todo.pop()
+        if name not in selected:
+            selected.add(name)
+            todo.extend(by_name[name].deps)
+    return selected
 
 
 def _schedule(root: Path, pending: list[Run], states: dict[str, str], pool: ThreadPoolExecutor, launch,
