@@ -287,7 +287,7 @@ def test_only_runs_the_matching_runs_and_what_they_depend_on(tmp_path):
     messages = []
     states = run_plan(plan, tmp_path, log=messages.append, only=["expert-*"])
     assert states["expert-a"] == "failed" and states["prior"] == states["ft-a"] == "pending"
-    assert not (tmp_path / "prior").exists() and "(1 selected by --only)" in messages[0]
+    assert not (tmp_path / "prior").exists() and "3 runs, 1 selected by --only, 0 of them already done" in messages[0]
     states = run_plan(plan, tmp_path, log=messages.append, only=["ft-*"])
     assert states == {"prior": "failed", "ft-a": "blocked", "expert-a": "failed"}
 

@@ -160,9 +160,9 @@ def run_plan(plan: Plan, root: str | Path, workers: int = 1, ray_address: str | 
         if state == "running" and name in selected:
             raise RuntimeError(f"{root / name} is being run by another runner (status.json); wait for it or stop it")
     pending = [r for r in plan.runs if r.name in selected and states[r.name] != "done"]
-    chosen = f" ({len(selected)} selected by --only)" if only else ""
-    log(f"{plan.spec} at scale {plan.scale:g}: {len(plan.runs)} runs{chosen}, "
-        f"{len(selected) - len(pending)} of them already done, {workers} worker(s){' on Ray' if ray_address else ''}")
+    chosen = f"{len(selected)} selected by --only, {len(selected) - len(pending)} of them" if only else len(plan.runs) - len(pending)
+    log(f"{plan.spec} at scale {plan.scale:g}: {len(plan.runs)} runs, {chosen} already done, "
+        f"{workers} worker(s){' on Ray' if ray_address else ''}")
     with ThreadPoolExecutor(max_workers=workers) as pool:
         try:
             _schedule(root, pending, states, pool, launch, workers, log)
