@@ -11,6 +11,7 @@ v2's bit for bit (v4 differs from v2 only where v2's search met an undefined sur
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import mujoco
@@ -51,6 +52,7 @@ def main() -> None:
                         help="comma list of ROBOT:TASK")
     parser.add_argument("--out", default=None, help="write the JSON record here (default: nowhere)")
     args = parser.parse_args()
+    os.environ["MYODEX_CACHE"] = "off"  # the search time is measured: no result read from the disk cache
     cases = [case.split(":") for case in args.cases.split(",")]
     if any(len(case) != 2 for case in cases):
         parser.error("--cases takes ROBOT:TASK pairs, e.g. adroit:duck-lift")

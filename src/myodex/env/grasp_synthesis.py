@@ -17,6 +17,7 @@ import functools
 import mujoco
 import numpy as np
 
+from myodex.disk_cache import cached_array
 from myodex.env.observation import NUM_ARM
 
 DIGITS = ("thumb", "index", "middle", "ring", "little")  # the order of Robot.grip_digits
@@ -147,7 +148,16 @@ def synthesised_grasp(task_name: str, physics, pregrasp: str, robot: str = "myoh
     object (MyoHand), or from the pre-grasp (a robot without demonstrated joints); ``version``: one of
     ``SYNTHESIS_VERSIONS`` (``HAND_ONLY_VERSIONS``: the arm fixed at the pre-grasp, the MyoHand's search started from
     the demonstrated hand on that arm). Deterministic for a seed and version; on one idle core v1 3-8 s per MyoHand task,
-    v2 1.1-1.8x that (``benchmarks/grasp_synthesis_versions.py``)."""
+    v2 1.1-1.8x that (``benchmarks/grasp_synthesis_versions.py``), once per process and code version
+    (``disk_cache``: later processes read it)."""
+    from myodex.env import lift_test
+
+    key = (task_name, physics, pregrasp, robot, seed, version, SEARCH, lift_test.SEARCH)
+    return cached_array("grasp", key, lambda: _synthesise(task_name, physics, pregrasp, robot, seed, version))
+
+
+def _synthesise(task_name: str, physics, pregrasp: str, robot: str, seed: int, version: str) -> tuple[np.ndarray, dict]:
+    """``synthesised_grasp``'s search."""
     from myodex import physics as scene
     from myodex.env.muscle_hold import demonstrated_grasp, robot_start
     from myodex.robots import get_robot
