@@ -1,11 +1,12 @@
 import json
 import os
+import re
 import socket
 
 import pytest
 
 from myodex.experiments.report import iterations_to_solve, write_report
-from myodex.experiments.runner import plan_status, run_plan, run_status
+from myodex.experiments.runner import plan_status, run_plan, run_progress, run_status
 from myodex.experiments.specs import SPECS, Plan, Run, plan_experiment
 from myodex.tasks import UnknownTaskError
 from pngcheck import LINE_COLOURS, blended_pixels, read_png
@@ -265,6 +266,9 @@ def test_a_failed_run_blocks_its_dependents_only(tmp_path):
     assert "broken/log.txt" in failure and "missing.zip: no such checkpoint" in failure
     assert "mouse-lift" in (tmp_path / "independent" / "log.txt").read_text()
     assert json.loads((tmp_path / "independent" / "run.json").read_text())["kind"] == "train"
+    # `experiment status` shows where a training stands by its metrics; a run without them shows nothing
+    assert re.fullmatch(r"iteration 1, 64 samples, det S 0\.\d{3}", run_progress(tmp_path, plan.runs[2]))
+    assert run_progress(tmp_path, plan.runs[0]) == ""
 
 
 def test_only_runs_the_matching_runs_and_what_they_depend_on(tmp_path):

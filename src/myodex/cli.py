@@ -319,7 +319,7 @@ def _cmd_experiment_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_experiment_status(args: argparse.Namespace) -> int:
-    from myodex.experiments.runner import plan_status
+    from myodex.experiments.runner import plan_status, run_progress
 
     root, plan = _experiment_plan(args)
     states = plan_status(root, plan)
@@ -327,8 +327,10 @@ def _cmd_experiment_status(args: argparse.Namespace) -> int:
         print(json.dumps(states, indent=1))
         return 0
     print(f"{plan.spec} at scale {plan.scale:g}, recipe {plan.recipe}, in {root}")
+    width = max(len(run.name) for run in plan.runs)
     for run in plan.runs:
-        print(f"  {states[run.name]:8s} {run.name}")
+        progress = run_progress(root, run)
+        print(f"  {states[run.name]:8s} {run.name:{width}s}  {progress}".rstrip())
     print("  " + ", ".join(f"{s}: {sum(v == s for v in states.values())}" for s in ("done", "running", "failed", "pending")))
     return 0
 

@@ -48,6 +48,19 @@ def run_status(root: Path, run: Run) -> str:
     return status.get("state", "pending")
 
 
+def run_progress(root: Path, run: Run) -> str:
+    """Where a training run stands by its metrics: its last evaluated iteration, samples and mean deterministic S
+    over its tasks ("" before its first evaluation, or for a run that writes no metrics)."""
+    from myodex.rl.run_dir import RunDirectory
+
+    rows = [r for r in RunDirectory(root / run.name).read_metrics() if r["mode"] == "deterministic"]
+    if not rows:
+        return ""
+    last = [r for r in rows if r["iteration"] == rows[-1]["iteration"]]
+    success = sum(r["success"] for r in last) / len(last)
+    return f"iteration {last[0]['iteration']}, {last[0]['samples']:,} samples, det S {success:.3f}"
+
+
 def plan_status(root: Path, plan: Plan) -> dict[str, str]:
     return {run.name: run_status(root, run) for run in plan.runs}
 
