@@ -45,6 +45,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=2, help="warm processes after the cold one")
     parser.add_argument("--out", default=None, help="write the JSON record here (default: nowhere)")
     args = parser.parse_args()
+    if args.repeats < 1:
+        parser.error("--repeats must be at least 1 (the warm processes compared with the cold one)")
     with tempfile.TemporaryDirectory(prefix="myodex_cache_") as cache:
         cold = build_seconds(args.tasks, args.recipe, cache)
         warm = [build_seconds(args.tasks, args.recipe, cache) for _ in range(args.repeats)]

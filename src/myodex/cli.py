@@ -309,7 +309,7 @@ def _cmd_experiment_run(args: argparse.Namespace) -> int:
 
     root, plan = _experiment_plan(args)
     only = args.only.split(",") if args.only else ()
-    selected = select_runs(plan, only)  # a pattern matching nothing is named before anything runs
+    selected = select_runs(plan, only)  # what the exit code counts (run_plan refuses a pattern matching nothing)
     states = run_plan(plan, root, workers=args.workers, ray_address=args.ray_address, only=only)
     states = {name: state for name, state in states.items() if name in selected}
     counts = {s: sum(v == s for v in states.values()) for s in ("done", "failed", "blocked")}

@@ -68,8 +68,9 @@ def cached_array(namespace: str, key: tuple, compute: Callable[[], tuple[np.ndar
     except (OSError, ValueError, KeyError):  # absent, or unreadable: computed again
         pass
     array, parts = compute()
-    _store(path, np.asarray(array), json.dumps(parts, default=_plain))
-    return array, json.loads(json.dumps(parts, default=_plain))  # the same types a hit returns
+    text = json.dumps(parts, default=_plain)
+    _store(path, np.asarray(array), text)
+    return array, json.loads(text)  # the same types a hit returns
 
 
 def _plain(value):

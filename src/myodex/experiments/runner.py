@@ -173,7 +173,8 @@ def run_plan(plan: Plan, root: str | Path, workers: int = 1, ray_address: str | 
         if state == "running" and name in selected:
             raise RuntimeError(f"{root / name} is being run by another runner (status.json); wait for it or stop it")
     pending = [r for r in plan.runs if r.name in selected and states[r.name] != "done"]
-    chosen = f"{len(selected)} selected by --only, {len(selected) - len(pending)} of them" if only else len(plan.runs) - len(pending)
+    done = len(selected) - len(pending)
+    chosen = f"{len(selected)} selected by --only, {done} of them" if only else str(done)
     log(f"{plan.spec} at scale {plan.scale:g}: {len(plan.runs)} runs, {chosen} already done, "
         f"{workers} worker(s){' on Ray' if ray_address else ''}")
     with ThreadPoolExecutor(max_workers=workers) as pool:
