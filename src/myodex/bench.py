@@ -163,6 +163,13 @@ class TrainBenchmark:
     update_overhead_s_per_iteration: float
 
 
+def _log_nowhere(model) -> None:
+    """A logger without outputs: without one, every SB3 ``learn()`` makes an empty SB3-<time> folder in /tmp."""
+    from stable_baselines3.common.logger import Logger
+
+    model.set_logger(Logger(folder=None, output_formats=[]))
+
+
 def measure_train_throughput(tasks, num_envs: int = 32, iterations: int = 4, seed: int = 0) -> TrainBenchmark:
     """PPO iterations (rollout + update, the paper's settings) alternating with the same number of
     env-steps of random actions on an identical vector env, after one warm-up iteration each."""
@@ -175,6 +182,7 @@ def measure_train_throughput(tasks, num_envs: int = 32, iterations: int = 4, see
     spi = config.ppo.samples_per_iteration
     env = make_training_env(config)
     model = build_model(env, config)
+    _log_nowhere(model)
     plain = MyoDexVecEnv(env.venv.env_tasks, config.env, seed=seed)
     plain.reset()
     actions = np.random.default_rng(seed).uniform(-1, 1, (config.n_steps, num_envs, ACTION_SIZE)).astype(np.float32)
@@ -211,6 +219,7 @@ def measure_paper_stack(task: str, num_envs: int = 4, iterations: int = 2, subpr
     venv = SubprocVecEnv(factories) if subprocess else DummyVecEnv(factories)
     config = TrainConfig(tasks=task, num_envs=num_envs, seed=seed)
     model = build_model(venv, config)
+    _log_nowhere(model)
     spi = config.ppo.samples_per_iteration
     model.learn(total_timesteps=spi)
     start = time.perf_counter()
