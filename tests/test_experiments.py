@@ -267,7 +267,7 @@ def test_a_failed_run_blocks_its_dependents_only(tmp_path):
     assert "mouse-lift" in (tmp_path / "independent" / "log.txt").read_text()
     assert json.loads((tmp_path / "independent" / "run.json").read_text())["kind"] == "train"
     # `experiment status` shows where a training stands by its metrics; a run without them shows nothing
-    assert re.fullmatch(r"iteration 1, 64 samples, det S 0\.\d{3}", run_progress(tmp_path, plan.runs[2]))
+    assert re.fullmatch(r"iteration 1, 64 samples, det S 0\.\d{3}, \d+ samples/s", run_progress(tmp_path, plan.runs[2]))
     assert run_progress(tmp_path, plan.runs[0]) == ""
 
 

@@ -49,8 +49,9 @@ def run_status(root: Path, run: Run) -> str:
 
 
 def run_progress(root: Path, run: Run) -> str:
-    """Where a training run stands by its metrics: its last evaluated iteration, samples and mean deterministic S
-    over its tasks ("" before its first evaluation, or for a run that writes no metrics)."""
+    """Where a training run stands by its metrics: its last evaluated iteration, samples, mean deterministic S
+    over its tasks and training rate, samples per second of its wall time so far ("" before its first
+    evaluation, or for a run that writes no metrics)."""
     from myodex.rl.run_dir import RunDirectory
 
     rows = [r for r in RunDirectory(root / run.name).read_metrics() if r["mode"] == "deterministic"]
@@ -58,7 +59,8 @@ def run_progress(root: Path, run: Run) -> str:
         return ""
     last = [r for r in rows if r["iteration"] == rows[-1]["iteration"]]
     success = sum(r["success"] for r in last) / len(last)
-    return f"iteration {last[0]['iteration']}, {last[0]['samples']:,} samples, det S {success:.3f}"
+    rate = last[0]["samples"] / last[0]["wall_time_s"] if last[0]["wall_time_s"] > 0 else 0.0
+    return f"iteration {last[0]['iteration']}, {last[0]['samples']:,} samples, det S {success:.3f}, {rate:.0f} samples/s"
 
 
 def plan_status(root: Path, plan: Plan) -> dict[str, str]:
