@@ -120,6 +120,14 @@ def test_the_adroitdex_comparison_leaves_out_the_student_and_sets_the_paper_adro
     assert multitask.title == "2. Multi-task comparison on myodex14: MyoDex"
     with pytest.raises(ValueError, match="--teachers are the experts of the distilled student, which --no-student"):
         plan_experiment("transfer", tasks="mouse-lift", options=PlanOptions(teachers=("../a",), student=False))
+    # without a recipe, --robot adroit (= --env robot=adroit) plans with the Adroit's default recipe
+    from myodex.cli import _experiment_plan, build_parser
+    from myodex.rl.recipes import DEFAULT_RECIPES
+
+    args = build_parser().parse_args(["experiment", "status", "transfer", "--tasks", "mouse-lift", "--robot", "adroit",
+                                      "--no-student", "--prior", "myodex14", "--run-root", "/nonexistent/root"])
+    adroit = _experiment_plan(args)[1]
+    assert adroit.recipe == DEFAULT_RECIPES["adroit"] != DEFAULT_RECIPES["myohand"] and adroit.robot == "adroit"
 
 
 def test_a_root_remembers_its_options(tmp_path, capsys):

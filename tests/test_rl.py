@@ -14,7 +14,7 @@ from myodex.env import EnvConfig, TrackingBatch
 from myodex.physics import PhysicsConfig
 from myodex.rl import CheckpointError, ConfigMismatchError, PPOConfig, RunDirectory, TrainConfig, TrainedPolicy, evaluate, train
 from myodex.overrides import apply_overrides
-from myodex.rl.config import config_differences
+from myodex.rl.config import OffPolicyConfig, config_differences
 from myodex.rl.evaluation import MODES
 from myodex.rl.run_dir import METRIC_COLUMNS, resolve_checkpoint
 from myodex.tasks import get_task, resolve_tasks
@@ -914,6 +914,29 @@ def test_off_policy_runs_resume_with_their_replay_buffer(tmp_path, algorithm):
     assert len(rows) == 2 and all(0.0 <= r["success"] <= 1.0 for r in rows)
     actions = policy.act(np.zeros((3, policy.stats.mean.shape[0]), dtype=np.float32), False, np.random.default_rng(0))
     assert np.all(np.abs(actions) < 1.0)  # tanh-squashed samples stay strictly inside the box
+
+
+@pytest.mark.parametrize("algorithm", ["sac", "crossq"])
+def test_a_new_off_policy_actor_starts_at_action_0_like_ppo(algorithm):
+    """The squashed actors' mean layer is zeroed at creation: without it their first mean actions sit tenths
+    away from action 0, the recipe's designed start. The zeroed layer still learns."""
+    import torch
+
+    from myodex.rl.algorithms import build_model
+    from myodex.rl.training import make_training_env
+
+    config = _tiny(algorithm=algorithm, off_policy=apply_overrides(OffPolicyConfig(), OFF_POLICY_TINY))
+    env = make_training_env(config)
+    model = build_model(env, config)
+    observations = np.random.default_rng(0).standard_normal((5, env.observation_space.shape[0])).astype(np.float32)
+    actions, _ = model.predict(observations, deterministic=True)
+    assert np.array_equal(actions, np.zeros_like(actions))
+    with torch.no_grad():
+        features = model.actor.extract_features(torch.as_tensor(observations), model.actor.features_extractor)
+        latent = model.actor.latent_pi(features)
+    (model.actor.mu(latent) - 1).pow(2).sum().backward()  # a target off 0
+    assert torch.count_nonzero(model.actor.mu.weight.grad) > 0  # moves the zeroed weights
+    env.close()
 
 
 def test_off_policy_resume_without_its_buffer_refills_before_updating(tmp_path, capsys):

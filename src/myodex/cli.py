@@ -581,7 +581,7 @@ def build_parser() -> argparse.ArgumentParser:
         command.add_argument("--scale", type=float, help="fraction of the paper's budget (default: the root's, else 0.01; smoke: 1)")
         command.add_argument("--tasks", help="replace the spec's task list (task, set or comma list)")
         command.add_argument("--recipe", help="recipe of its experts, priors and fine-tunings (default: the root's, else "
-                                              "the default recipe; paper-myosuite: the paper's exact setup)")
+                                              "the robot's default recipe; paper-myosuite: the paper's exact setup)")
         # The options below are remembered by the root like --scale; each one given replaces the root's.
         command.add_argument("--prior", help="an existing myodex14 prior (checkpoint, run directory or shipped name) "
                                              "instead of training one")
@@ -589,6 +589,7 @@ def build_parser() -> argparse.ArgumentParser:
                                                 "distil the myodex14 student from, instead of training 14")
         command.add_argument("--env", action="append", metavar="KEY=VALUE",
                              help="EnvConfig override of every train and fine-tune run (repeatable), e.g. substeps=5")
+        _robot_option(command)
         command.add_argument("--stop-at-success", type=float, help="experts and fine-tunings stop at this deterministic success")
         command.add_argument("--stop-at-lifted-success", type=float, help="... and this success while the object is lifted")
         command.add_argument("--reset-action-mean", action="store_true", default=None,

@@ -14,7 +14,7 @@ from typing import Any, Callable
 
 from myodex.experiments.jobs import DistillJob, EvalJob, FinetuneJob, Job, TrainJob
 from myodex.rl.config import PAPER_ITERATIONS, DistillConfig
-from myodex.rl.recipes import DEFAULT_RECIPE, get_recipe
+from myodex.rl.recipes import DEFAULT_RECIPE, default_recipe, get_recipe
 from myodex.tasks import UnknownTaskError, resolve_tasks, task_sets
 
 PAPER_PRETRAIN = PAPER_FINETUNE = PAPER_ITERATIONS  # the prior; the experts and fine-tunings
@@ -321,7 +321,7 @@ def plan_experiment(spec_name: str, scale: float | None = None, tasks: str | Non
                     recipe: str | None = None, options: PlanOptions | None = None) -> Plan:
     """Expand a spec at ``scale`` x the paper's budget (default: the spec's, 0.01 for the paper's
     experiments); ``tasks`` replaces its default task list; ``recipe`` trains and fine-tunes every learner
-    (default ``DEFAULT_RECIPE``; ``paper-myosuite`` is the paper's exact setup); ``options`` (an existing
+    (default: the default recipe of the robot the env overrides select; ``paper-myosuite`` is the paper's exact setup); ``options`` (an existing
     prior or teachers, env overrides, a stop rule) changes its runs."""
     if spec_name not in SPECS:
         import difflib
@@ -343,8 +343,7 @@ def plan_experiment(spec_name: str, scale: float | None = None, tasks: str | Non
         raise ValueError("--teachers are the experts of the distilled student, which --no-student leaves out: give one of them")
     effective = scale * spec.base_scale
     plan = Plan(spec_name, scale, names, options=options or PlanOptions())
-    if recipe is not None:
-        plan.recipe = get_recipe(recipe).name
+    plan.recipe = get_recipe(recipe if recipe is not None else default_recipe(plan.options.env)).name
     builder = _Builder(plan, spec, _scaled(PAPER_PRETRAIN, effective), _scaled(PAPER_FINETUNE, effective),
                        max(1_000, round(PAPER_SAMPLES_PER_EXPERT * effective)))
     probe = get_recipe(plan.recipe).train_config("mouse-lift", 1, env=plan.options.env, ppo=spec.ppo)

@@ -42,8 +42,10 @@ def is_off_policy(name: str) -> bool:
 def build_model(env, config: TrainConfig):
     """A new model for ``config.algorithm``. SB3 initialises the action-mean bias at 0 and action 0 is
     the pre-grasp shoulder target (held by the default ``arm_dynamics="compensated"``), so the initial
-    mean action holds the arm at the pre-grasp (TCDM's ``warm_start_mean``); tanh(0) = 0 keeps that for
-    the squashed policies. The muscles at action 0 are at excitation 0.076 under the paper's sigmoid
+    mean action holds the arm at the pre-grasp (TCDM's ``warm_start_mean``). The squashed (off-policy) actors'
+    mean layer is initialised like any other layer, which puts their first mean actions tenths away from 0 (the
+    default recipe's duck-lift: det S 0.373 at iteration 0 against PPO's 0.463), so it is zeroed: tanh(0) = 0 is
+    action 0 there too. The muscles at action 0 are at excitation 0.076 under the paper's sigmoid
     map, which folds the hand within 0.2 s; ``muscle_action="hold"`` makes action 0 the activations
     that hold the pre-grasp."""
     cls = algorithm_class(config.algorithm)
@@ -74,7 +76,7 @@ def build_model(env, config: TrainConfig):
             policy_kwargs={"net_arch": {"pi": list(off.policy_layers), "qf": list(off.critic_layers)}},
             seed=config.seed, device="cpu", verbose=0, **options,
         )
-    if config.env.action_plan:
+    if config.env.action_plan or is_off_policy(config.algorithm):
         zero_action_mean(model)
     return model
 

@@ -162,6 +162,8 @@ _GRASP_ARM_IN_RANGE = _GRASP_ARM + ("arm_path=in-range",)
 # 12 of 18 other tasks tried and ended in it on mouse-lift and wineglass-drink2, where v4's first search finds no
 # opposed grasp either (docs/environment.md, grasp_synthesis).
 _GRASP_ARM_IN_RANGE_LED = _GRASP_ARM_IN_RANGE + ("arm_feedforward=velocity", "grasp_synthesis=v5")
+# CrossQ as sb3-contrib configures it by default: a 1024-1024 critic, learning rate 1e-3.
+_CROSSQ = ("critic_layers=1024,1024", "learning_rate=1e-3")
 
 # The Adroit (position servos, no muscles, no demonstrated Adroit joints): the levers that need neither, on
 # shaped-harder's PPO updates: lifted-phase and broad tracking, no effort term, the lift curriculum, the grip
@@ -211,7 +213,7 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("tqc-shaped", "'sac-shaped' with TQC's truncated quantile critics (sb3-contrib)", env=_SHAPED, algorithm="tqc"),
     Recipe("crossq-shaped", "'sac-shaped' with CrossQ (sb3-contrib: batch-normalised critics without a target "
                             "network, a 1024-1024 critic, learning rate 1e-3)", env=_SHAPED, algorithm="crossq",
-           off_policy=("critic_layers=1024,1024", "learning_rate=1e-3")),
+           off_policy=_CROSSQ),
     Recipe("annealed-on-success", "'shaped-harder' until an evaluation's stochastic S reaches 0.8, then the "
                                   "exploration std annealed from 0.2 to 0.05 over 0.5M samples",
            env=_SHAPED, ppo=_ANNEALED_ON_SUCCESS),
@@ -270,6 +272,10 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("shaped-grasp-arm-in-range-led", "'shaped-grasp-arm-in-range' with that in-range arm path led by the "
                                             "shoulder servos' lag (velocity feed-forward), its grasps from synthesis v5",
            env=_GRASP_ARM_IN_RANGE_LED, ppo=_REACH_PPO_ANNEALED),
+    Recipe("crossq-grasp-arm-in-range-led", "the default's environment and reward ('shaped-grasp-arm-in-range-led') "
+                                            "learned by CrossQ as in 'crossq-shaped': the off-policy lever on "
+                                            "today's levers", env=_GRASP_ARM_IN_RANGE_LED, algorithm="crossq",
+           off_policy=_CROSSQ),
     Recipe("adroit-shaped", "the Adroit with the levers that need no muscles or demonstrated joints: lifted-phase and "
                             "broad tracking, no effort, the lift curriculum, the grip term, restarts where it held "
                             "the object; shaped-harder's PPO updates", env=_ADROIT, ppo=_HARDER_UPDATES),
@@ -305,9 +311,11 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
 # 4 ms step it solves 7 of the panel's 8 runs (two seeds each; det S >= 0.8 with lifted S >= 0.5 at 1.06M / 1.60M
 # samples on duck-lift, 1.31M / 1.27M on stamp-stamp1, 1.23M / 2.42M on mug-drink3, 1.80M on cup-drink1's seed 1; not
 # its seed 0), where 'shaped-grasp-arm-in-range' (the default before, the same without the lead) solved 6 (not
-# duck-lift's and cup-drink1's seed 1) and 'shaped-grasp-arm-annealed' (the rigid carry) 5. No Adroit recipe lifts
-# yet, so the Adroit keeps the paper's learner.
-DEFAULT_RECIPES = {"myohand": "shaped-grasp-arm-in-range-led", "adroit": "paper"}
+# duck-lift's and cup-drink1's seed 1) and 'shaped-grasp-arm-annealed' (the rigid carry) 5. The Adroit's is the only
+# Adroit recipe that has solved tasks (docs/adroit.md, "Lift-tested grasps"): from scratch mouse-lift at 1.80M and
+# flashlight-lift at 1.64M samples, both unseen tcdm26 tasks, where 'paper' and every earlier 'adroit-*' recipe held
+# the objects still; and it fine-tunes the AdroitDex prior onto mouse-lift at 1.23M.
+DEFAULT_RECIPES = {"myohand": "shaped-grasp-arm-in-range-led", "adroit": "adroit-grip-lift-quiet"}
 DEFAULT_RECIPE = DEFAULT_RECIPES["myohand"]
 
 
