@@ -1,6 +1,7 @@
 """The Adroit hand behind the robot seam: scene, action map, pre-grasps, playback, batching, layout, errors."""
 
 import json
+import types
 
 import gymnasium as gym
 import mujoco
@@ -338,6 +339,14 @@ def test_cli_robot_option(capsys):
     code, _, err = _run(capsys, "play", "duck-lift", "--env", "robot=shadow")
     assert code == 2 and "robot must be one of" in err
     assert ROBOTS["adroit"].action_size == 30
+    # the muscle-only tools refuse the Adroit by name
+    code, _, err = _run(capsys, "bench", "env", "--robot", "adroit", "--compare-physics", "--tasks", "duck-lift")
+    assert code == 2 and "--compare-physics (myosuite's scene" in err and "needs the MyoHand" in err
+    from myodex.analysis.synergy import record_activations
+
+    adroit_policy = types.SimpleNamespace(train_config=types.SimpleNamespace(env=EnvConfig(robot="adroit")))
+    with pytest.raises(ValueError, match="the muscle synergy analysis needs the MyoHand .* robot 'adroit' has no muscles"):
+        record_activations(adroit_policy, get_task("duck-lift"))
 
 
 def _slide_ramp_lag(physics_config: physics.PhysicsConfig) -> float:
