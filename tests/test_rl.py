@@ -727,6 +727,28 @@ def test_exploration_schedule_caps_the_policy_std(tmp_path):
     assert TrainedPolicy.load(free / "checkpoints" / "iter_4.zip").model.policy.log_std.detach().numpy().min() > -1.6
 
 
+def test_learning_rate_schedule_lowers_the_update_step_and_is_ppo_only(tmp_path):
+    from myodex.rl.config import OffPolicyConfig, learning_rate_at
+    from myodex.rl.policy import TrainedPolicy
+
+    ppo = dataclasses.replace(TINY_PPO, learning_rate=1e-3, final_learning_rate=1e-4, lr_decay_start=64,
+                              lr_decay_samples=128)
+    assert [learning_rate_at(ppo, s) for s in (0, 64, 128, 192, 10_000)] == pytest.approx([1e-3, 1e-3, 5.5e-4, 1e-4, 1e-4])
+    assert learning_rate_at(TINY_PPO, 10_000) == TINY_PPO.learning_rate
+    with pytest.raises(ValueError, match="only lowers the learning rate"):
+        dataclasses.replace(ppo, final_learning_rate=1e-2)
+    with pytest.raises(ValueError, match="learning-rate schedule .* is PPO's; sac"):
+        _tiny(algorithm="sac", ppo=ppo, off_policy=OffPolicyConfig())
+    train(_tiny(tasks="mouse-lift", iterations=3, eval_every=0, checkpoint_every=3, ppo=ppo), tmp_path, progress=False)
+    # the third rollout starts at 128 samples: its update steps at 5.5e-4 (the saved optimiser's rate)
+    optimiser = TrainedPolicy.load(tmp_path / "checkpoints" / "iter_3.zip").model.policy.optimizer
+    assert optimiser.param_groups[0]["lr"] == pytest.approx(5.5e-4)
+    constant = tmp_path / "constant"
+    train(_tiny(tasks="mouse-lift", iterations=3, eval_every=0, checkpoint_every=3,
+                ppo=dataclasses.replace(ppo, final_learning_rate=None)), constant, progress=False)
+    assert TrainedPolicy.load(constant / "checkpoints" / "iter_3.zip").model.policy.optimizer.param_groups[0]["lr"] == 1e-3
+
+
 def test_schedules_count_each_tasks_samples_on_several_tasks(tmp_path):
     from myodex.rl.policy import TrainedPolicy
 

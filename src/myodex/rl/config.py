@@ -79,8 +79,20 @@ class PPOConfig:
     advantage_normalization: str = "batch"
     normalize_observations: bool = True  # myosuite agents/sb3_job_script.py: VecNormalize(norm_obs=True)
     clip_observations: float = 10.0  # same source (clip_obs=10)
+    # Learning-rate schedule: learning_rate until lr_decay_start samples (the run's schedule position, as for the
+    # exploration schedule), then a line down to final_learning_rate over lr_decay_samples more, then constant.
+    # None: constant (paper). Smaller steps once a task is found keep PPO from stepping off it, the role the
+    # exploration decay plays for the noise (a solved duck-lift fell from 0.985 to 0.716 at a constant rate).
+    final_learning_rate: float | None = None
+    lr_decay_start: int = 0
+    lr_decay_samples: int = 1_000_000
 
     def __post_init__(self):
+        if self.final_learning_rate is not None and not 0 < self.final_learning_rate <= self.learning_rate:
+            raise ValueError(f"final_learning_rate={self.final_learning_rate} must be in (0, learning_rate="
+                             f"{self.learning_rate}]: the schedule only lowers the learning rate")
+        if self.lr_decay_samples < 1 or self.lr_decay_start < 0:
+            raise ValueError("lr_decay_samples must be >= 1 and lr_decay_start >= 0")
         if self.final_log_std is not None and self.final_log_std > self.log_std_init:
             raise ValueError(f"final_log_std={self.final_log_std} must not exceed log_std_init={self.log_std_init}: "
                              "the schedule only shrinks exploration")
@@ -188,6 +200,14 @@ def log_std_ceiling(ppo: PPOConfig, samples: int, decay_start: int | None) -> fl
     return ppo.log_std_init + progress * (ppo.final_log_std - ppo.log_std_init)
 
 
+def learning_rate_at(ppo: PPOConfig, samples: int) -> float:
+    """PPO's learning rate after ``samples`` (schedule position) under ``ppo``'s learning-rate schedule."""
+    if ppo.final_learning_rate is None:
+        return ppo.learning_rate
+    progress = min(1.0, max(0.0, samples - ppo.lr_decay_start) / ppo.lr_decay_samples)
+    return ppo.learning_rate + progress * (ppo.final_learning_rate - ppo.learning_rate)
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """One training run. ``tasks`` is what the user typed (task, set or comma list); the resolved
@@ -245,6 +265,9 @@ class TrainConfig:
         if self.algorithm != "ppo" and self.ppo.final_log_std is not None:
             raise ValueError(f"the exploration schedule (ppo.final_log_std) is PPO's; {self.algorithm} learns its "
                              "entropy (off_policy.ent_coef)")
+        if self.algorithm != "ppo" and self.ppo.final_learning_rate is not None:
+            raise ValueError(f"the learning-rate schedule (ppo.final_learning_rate) is PPO's; {self.algorithm} takes "
+                             "a constant off_policy.learning_rate")
         if self.algorithm != "ppo" and self.ppo.arm_log_std_init is not None:
             raise ValueError(f"ppo.arm_log_std_init sets PPO's initial shoulder noise; {self.algorithm} learns its "
                              "entropy (off_policy.ent_coef)")
@@ -297,9 +320,9 @@ class TrainConfig:
 
     @property
     def has_sample_schedule(self) -> bool:
-        """A lift curriculum or an exploration decay, the schedules ``schedule_samples`` counts for."""
+        """A lift curriculum, an exploration decay or a learning-rate decay: what ``schedule_samples`` counts for."""
         curriculum = self.env.object_weight != 1.0 and self.env.object_weight_samples > 0
-        return curriculum or self.ppo.final_log_std is not None
+        return curriculum or self.ppo.final_log_std is not None or self.ppo.final_learning_rate is not None
 
     def schedule_position(self, samples: int) -> int:
         """Where the recipe's sample schedules stand after ``samples`` samples of this run."""

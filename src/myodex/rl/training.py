@@ -26,6 +26,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.utils import ConstantSchedule
 from stable_baselines3.common.vec_env import VecNormalize
 
 from myodex.env.backend import default_thread_count
@@ -33,7 +34,7 @@ from myodex.env.vec_env import MyoDexVecEnv, assign_tasks
 from myodex.rl.algorithms import (build_model, is_off_policy, reset_log_std, standardise_advantages_by_task,
                                   zero_action_mean)
 from myodex.rl.checkpoint import CheckpointError, ObservationStats, read_checkpoint, save_checkpoint
-from myodex.rl.config import PPOConfig, TrainConfig, log_std_ceiling, log_std_decay_start
+from myodex.rl.config import PPOConfig, TrainConfig, learning_rate_at, log_std_ceiling, log_std_decay_start
 from myodex.rl.evaluation import EVAL_SEED_OFFSET, MODES, evaluate
 from myodex.rl.policy import TrainedPolicy
 from myodex.rl.run_dir import RunDirectory, under_root
@@ -76,7 +77,7 @@ def restore_training_state(env: VecNormalize, stats: ObservationStats, header: d
 
 
 class _TrainingMonitor(BaseCallback):
-    """The exploration schedule and the lift curriculum (at the run's schedule position), the imitation term,
+    """The exploration and learning-rate schedules and the lift curriculum (at the run's schedule position), the imitation term,
     the replay-buffer refill, per-task metrics of the training episodes to TensorBoard, and the progress bar
     (in iterations; an off-policy rollout is one batched step)."""
 
@@ -105,6 +106,8 @@ class _TrainingMonitor(BaseCallback):
                 iteration = self.model.num_timesteps // self.samples_per_iteration
                 loss = imitate(self.model, self.training_env, self.ppo, self.demonstrations, iteration)
                 self.logger.record("train/imitation_loss", loss)
+        if self.ppo.final_learning_rate is not None:  # SB3 sets the optimiser's rate from lr_schedule in each update
+            self.model.lr_schedule = ConstantSchedule(learning_rate_at(self.ppo, position))
         ceiling = log_std_ceiling(self.ppo, position, self.decay_start)
         if ceiling is not None:
             with torch.no_grad():
