@@ -1,5 +1,5 @@
-"""Environment throughput: batched myodex env vs the raw physics ceiling vs one myosuite TrackEnv,
-and the physics settings side by side.
+"""Environment throughput: batched myodex env vs the raw physics ceiling, on the MyoHand and the Adroit, vs one
+myosuite TrackEnv, and the MyoHand's physics settings side by side.
 
 Prints tables and writes JSON only where ``--out FILE`` says. The batched env and the ceiling are
 measured in alternating slices of the same run (their ratio is the number that matters on a shared,
@@ -7,7 +7,7 @@ noisy machine); TrackEnv, the paper's stack, is measured right after in the same
 table steps each setting in alternating slices on random controls and on the scripted squeeze from
 the pre-grasp (contact-rich, grasp-like states); ratios are against myosuite's scene.
 
-    python benchmarks/env_throughput.py [--tasks myodex14] [--num-envs 28] [--seconds 20]
+    python benchmarks/env_throughput.py [--tasks myodex14] [--robots myohand,adroit] [--num-envs 28] [--seconds 20]
         [--physics-seconds 60] [--out FILE]
 """
 
@@ -23,6 +23,7 @@ import numpy as np
 from myodex.bench import TRACK_ENV_IDS, compare_physics, make_track_env, measure_env_throughput, write_record
 from myodex.env import EnvConfig
 from myodex.physics import PhysicsConfig
+from myodex.robots import get_robot
 from myodex.tasks import resolve_tasks
 
 
@@ -71,6 +72,7 @@ def physics_table(tasks: str, num_envs: int, seconds: float) -> list[dict]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", default="myodex14")
+    parser.add_argument("--robots", default="myohand,adroit", help="comma list: each robot's batched env and ceiling")
     parser.add_argument("--num-envs", type=int, default=28)
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--track-env-task", default="airplane-fly1", choices=sorted(TRACK_ENV_IDS))
@@ -79,22 +81,26 @@ def main() -> None:
     args = parser.parse_args()
 
     resolve_tasks(args.tasks)  # fail early on a typo
-    batched = measure_env_throughput(args.tasks, num_envs=args.num_envs, seconds=args.seconds)
+    robots = args.robots.split(",")
+    for robot in robots:
+        get_robot(robot)  # ... and on an unknown robot
+    batched = {robot: measure_env_throughput(args.tasks, num_envs=args.num_envs, seconds=args.seconds,
+                                             config=EnvConfig(robot=robot)) for robot in robots}
     track = measure_track_env(args.track_env_task, seconds=args.seconds / 2)
-    rows = [
-        ("myodex batched env", batched.env_steps_per_s),
-        ("physics ceiling (mujoco.rollout)", batched.physics_ceiling_steps_per_s),
-        (f"myosuite TrackEnv x1 ({args.track_env_task})", track),
-    ]
-    print(f"tasks={args.tasks} ({len(batched.tasks)})  num_envs={args.num_envs}  threads={batched.num_threads}  "
+    first = next(iter(batched.values()))
+    print(f"tasks={args.tasks} ({len(first.tasks)})  num_envs={args.num_envs}  threads={first.num_threads}  "
           f"seconds={args.seconds}")
-    print(f"{'':38s} {'env-steps/s':>12s} {'vs ceiling':>11s}")
-    for name, rate in rows:
-        print(f"{name:38s} {rate:12.0f} {rate / batched.physics_ceiling_steps_per_s:11.1%}")
-    print(f"batched env / TrackEnv: {batched.env_steps_per_s / track:.2f}x")
+    print(f"{'':44s} {'env-steps/s':>12s} {'vs ceiling':>11s}")
+    for robot, result in batched.items():
+        ceiling = result.physics_ceiling_steps_per_s
+        print(f"{f'myodex batched env ({robot})':44s} {result.env_steps_per_s:12.0f} {result.env_steps_per_s / ceiling:11.1%}")
+        print(f"{f'physics ceiling (mujoco.rollout, {robot})':44s} {ceiling:12.0f} {1:11.1%}")
+    print(f"{f'myosuite TrackEnv x1 ({args.track_env_task})':44s} {track:12.0f}")
+    if "myohand" in batched:
+        print(f"batched MyoHand env / TrackEnv: {batched['myohand'].env_steps_per_s / track:.2f}x")
     physics_rows = physics_table(args.tasks, args.num_envs, args.physics_seconds) if args.physics_seconds else []
-    record = {**asdict(batched), "physics": physics_rows, "track_env_task": args.track_env_task, "track_env_steps_per_s": track,
-              "speedup_vs_track_env": batched.env_steps_per_s / track, "machine": platform.node(),
+    record = {"robots": {robot: asdict(result) for robot, result in batched.items()}, "physics": physics_rows,
+              "track_env_task": args.track_env_task, "track_env_steps_per_s": track, "machine": platform.node(),
               "processor": platform.processor(), "date": time.strftime("%Y-%m-%d %H:%M:%S")}
     write_record(args.out, record)
 
