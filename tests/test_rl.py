@@ -987,6 +987,21 @@ def test_off_policy_resume_without_its_buffer_refills_before_updating(tmp_path, 
     assert not all(torch.equal(weights[k], after[k]) for k in weights)
 
 
+def test_a_corrupt_replay_buffer_is_named_with_the_fix(tmp_path):
+    from myodex.overrides import apply_overrides
+    from myodex.rl.config import OffPolicyConfig
+
+    config = _tiny(iterations=1, eval_every=0, checkpoint_every=1, algorithm="sac",
+                   off_policy=apply_overrides(OffPolicyConfig(), OFF_POLICY_TINY))
+    train(config, tmp_path, progress=False)
+    buffer = tmp_path / "replay_buffer_iter_1.pkl"
+    buffer.write_bytes(buffer.read_bytes()[:100])  # cut off, as by a full disk
+    with pytest.raises(CheckpointError, match=r"replay_buffer_iter_1.pkl: unreadable replay buffer .* delete it"):
+        train(dataclasses.replace(config, iterations=2), tmp_path, progress=False)
+    buffer.unlink()  # the fix the message names: the run refills and goes on
+    assert train(dataclasses.replace(config, iterations=2), tmp_path, progress=False).iteration == 2
+
+
 def test_off_policy_rejects_ppo_only_options():
     from myodex.rl.recipes import get_recipe
 

@@ -430,7 +430,11 @@ def _restore_replay_buffer(session: _Session) -> None:
     run refills it: the current policy collects ``learning_starts`` samples before updates resume."""
     path = _replay_buffer_path(session.run, session.iteration)
     if path.is_file():
-        session.model.load_replay_buffer(path)
+        try:
+            session.model.load_replay_buffer(path)
+        except Exception as error:  # noqa: BLE001 (a truncated or foreign pickle raises anything)
+            raise CheckpointError(f"{path}: unreadable replay buffer ({type(error).__name__}: {error}); delete it "
+                                  "and run the same command again to refill it with the current policy") from None
         return
     session.refill_until = session.model.num_timesteps + session.config.off_policy.learning_starts
     print(f"{session.run.path}: no replay buffer for iteration {session.iteration} ({path.name}); refilling it "
