@@ -670,6 +670,7 @@ def test_ctrl_c_names_the_checkpoint_and_how_to_resume(tmp_path, stop, code):
     _, err = process.communicate(timeout=60)
     assert process.returncode == code, err
     assert "last checkpoint" in err and "run the same command again" in err and "Traceback" not in err
+    assert f"myodex train --tasks mouse-lift --iterations 40 --num-envs 4 --run-dir {tmp_path} " in err  # the command
 
 
 def test_runs_from_before_the_physics_options_keep_their_scene():

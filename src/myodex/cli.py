@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import shlex
 import signal
 import sys
 from pathlib import Path
@@ -694,6 +695,7 @@ def _terminate(signum, frame) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGPIPE, signal.SIG_DFL)  # `myodex tasks | head` ends quietly
     signal.signal(signal.SIGTERM, _terminate)
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     from myodex.rl.checkpoint import CheckpointError
     from myodex.rl.run_dir import ConfigMismatchError
@@ -705,15 +707,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"myodex: error: {error}", file=sys.stderr)
         return 2
     except Terminated:
-        print(f"\nmyodex: terminated (SIGTERM){_resume_hint(args)}", file=sys.stderr)
+        print(f"\nmyodex: terminated (SIGTERM){_resume_hint(args, argv)}", file=sys.stderr)
         return 128 + signal.SIGTERM
     except KeyboardInterrupt:
-        print(f"\nmyodex: interrupted{_resume_hint(args)}", file=sys.stderr)
+        print(f"\nmyodex: interrupted{_resume_hint(args, argv)}", file=sys.stderr)
         return 130
 
 
-def _resume_hint(args: argparse.Namespace) -> str:
-    """For a training command (or ``run`` of a training job): its last checkpoint and how to go on."""
+def _resume_hint(args: argparse.Namespace, argv: Sequence[str]) -> str:
+    """For a training command (or ``run`` of a training job): its last checkpoint and the command that resumes it."""
     if getattr(args, "run_dir", None) is None or args.command not in ("train", "finetune", "run"):
         return ""
     from myodex.experiments.jobs import read_job
@@ -723,8 +725,8 @@ def _resume_hint(args: argparse.Namespace) -> str:
         return ""  # an evaluation or synergy run writes no checkpoints
 
     latest = RunDirectory(args.run_dir).latest_checkpoint() if Path(args.run_dir).exists() else None
-    return (f"; last checkpoint {latest}; run the same command again to resume from it" if latest
-            else "; no checkpoint was written yet")
+    return (f"; last checkpoint {latest}; run the same command again to resume from it: myodex {shlex.join(argv)}"
+            if latest else "; no checkpoint was written yet")
 
 
 if __name__ == "__main__":
