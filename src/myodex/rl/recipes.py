@@ -161,7 +161,12 @@ _GRASP_ARM_IN_RANGE = _GRASP_ARM + ("arm_path=in-range",)
 # and airplane-pass1 it finds v2's postures bit for bit, so the runs above stand; v2's search passed through the hole on
 # 12 of 18 other tasks tried and ended in it on mouse-lift and wineglass-drink2, where v4's first search finds no
 # opposed grasp either (docs/environment.md, grasp_synthesis).
-_GRASP_ARM_IN_RANGE_LED = _GRASP_ARM_IN_RANGE + ("arm_feedforward=velocity", "grasp_synthesis=v5")
+# MuJoCo at 4 ms (5 substeps of the 20 ms control step) instead of myosuite's 2 ms: every run behind the default
+# recipes' numbers ran so (the panel, the prior, the Adroit's solves), at about twice the speed. Policies trained at
+# 2 ms lose at most 0.07 of S at 4 ms, and a 4 ms duck-lift policy scores 1.000 at 2 ms (docs/environment.md,
+# "Timestep"). TCDM runs the Adroit at 4 ms too. `paper` and the EnvConfig default keep myosuite's 2 ms.
+_STEP_4MS = ("substeps=5",)
+_GRASP_ARM_IN_RANGE_LED = _GRASP_ARM_IN_RANGE + ("arm_feedforward=velocity", "grasp_synthesis=v5") + _STEP_4MS
 # CrossQ as sb3-contrib configures it by default: a 1024-1024 critic, learning rate 1e-3.
 _CROSSQ = ("critic_layers=1024,1024", "learning_rate=1e-3")
 
@@ -293,7 +298,8 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
            env=_ADROIT_GRIP_LIFT, ppo=_REACH_PPO_ANNEALED),
     Recipe("adroit-grip-lift-quiet", "'adroit-grip-lift' with quiet exploration, std 0.02 on the hand's actions and "
                                      "0.002 on the arm's, not decayed: 0.2 / 0.05 breaks the lift-tested carries, "
-                                     "this keeps them (docs/adroit.md)", env=_ADROIT_GRIP_LIFT, ppo=_QUIET_CARRY_PPO),
+                                     "this keeps them (docs/adroit.md)", env=_ADROIT_GRIP_LIFT + _STEP_4MS,
+           ppo=_QUIET_CARRY_PPO),
     Recipe("adroit-plan", "'adroit-grasp-arm' from a behaviour clone of an open-loop plan of each task (myodex plan: "
                           "CEM from the pre-grasp, the +0.2 finger-flexion bias), exploration std 0.05 around it",
            env=_ADROIT_GRASP_ARM, ppo=_HARDER_UPDATES + ("log_std_init=-3.0",), plan_demonstrations=True),
