@@ -124,10 +124,13 @@ def test_the_adroitdex_comparison_leaves_out_the_student_and_sets_the_paper_adro
     from myodex.cli import _experiment_plan, build_parser
     from myodex.rl.recipes import DEFAULT_RECIPES
 
-    args = build_parser().parse_args(["experiment", "status", "transfer", "--tasks", "mouse-lift", "--robot", "adroit",
-                                      "--no-student", "--prior", "myodex14", "--run-root", "/nonexistent/root"])
-    adroit = _experiment_plan(args)[1]
+    command = ["experiment", "status", "transfer", "--tasks", "mouse-lift", "--robot", "adroit", "--no-student",
+               "--run-root", "/nonexistent/root"]
+    adroit = _experiment_plan(build_parser().parse_args(command))[1]
     assert adroit.recipe == DEFAULT_RECIPES["adroit"] != DEFAULT_RECIPES["myohand"] and adroit.robot == "adroit"
+    # a prior of the other robot is refused before anything runs
+    with pytest.raises(ValueError, match="--prior myodex14 is a myohand policy, but this plan's runs are on the adroit"):
+        _experiment_plan(build_parser().parse_args(command + ["--prior", "myodex14"]))
 
 
 def test_a_root_remembers_its_options(tmp_path, capsys):

@@ -272,8 +272,10 @@ def _experiment_plan(args: argparse.Namespace):
 
     root = Path(args.run_root or f"runs/{args.spec}")
     scale, tasks, recipe = args.scale, args.tasks, args.recipe
-    given = {"prior": args.prior and _root_relative(args.prior, root, "--prior"),
-             "teachers": args.teachers and tuple(_root_relative(t, root, "--teachers") for t in args.teachers.split(",")),
+    robots: dict[str, str] = {}  # each checkpoint given -> its robot
+    given = {"prior": args.prior and _root_relative(args.prior, root, "--prior", robots),
+             "teachers": args.teachers and tuple(_root_relative(t, root, "--teachers", robots)
+                                                 for t in args.teachers.split(",")),
              "env": args.env and tuple(args.env), "stop_at_success": args.stop_at_success,
              "stop_at_lifted_success": args.stop_at_lifted_success, "reset_action_mean": args.reset_action_mean,
              "student": False if args.no_student else None}
@@ -288,18 +290,24 @@ def _experiment_plan(args: argparse.Namespace):
     except FileNotFoundError:
         pass
     options = PlanOptions.from_dict({**stored, **{k: v for k, v in given.items() if v is not None}})
-    return root, plan_experiment(args.spec, scale, tasks, recipe, options)
+    plan = plan_experiment(args.spec, scale, tasks, recipe, options)
+    for path, robot in robots.items():  # another robot's policy would fail only when its first run starts
+        if robot != plan.robot:
+            raise ValueError(f"{path} is a {robot} policy, but this plan's runs are on the {plan.robot} (recipe "
+                             f"{plan.recipe}): give {plan.robot} checkpoints, or the {robot}'s recipe (--robot {robot})")
+    return root, plan
 
 
-def _root_relative(path: str, root: Path, flag: str) -> str:
+def _root_relative(path: str, root: Path, flag: str, robots: dict[str, str]) -> str:
     """A checkpoint the user named (relative to the current directory), relative to the run root; loaded
-    first, so that a missing or unreadable one is named now rather than when its runs start."""
+    first, so that a missing or unreadable one is named now rather than when its runs start (its robot goes
+    into ``robots``, for the same reason)."""
     from myodex.experiments.jobs import relative_to
     from myodex.rl.checkpoint import CheckpointError
     from myodex.rl.policy import TrainedPolicy
 
     try:
-        TrainedPolicy.load(path)
+        robots[f"{flag} {path}"] = TrainedPolicy.load(path).train_config.env.robot
     except CheckpointError as error:
         raise CheckpointError(f"{flag} {error}") from None
     return relative_to(path, root)
