@@ -493,5 +493,5 @@ def test_the_planner_closes_the_adroit_fingers_and_plans_around_the_grasp_arm_pa
             break
     assert replay.episode_metrics(0)["success"] == pytest.approx(plan.success)
     capsys.readouterr()
-    assert main(["plan", "duck-lift", "--robot", "adroit", "--out", str(out), "--quiet"]) == 2  # 'paper': arm held
+    assert main(["plan", "duck-lift", "--robot", "adroit", "--recipe", "paper", "--out", str(out), "--quiet"]) == 2  # arm held
     assert "arm_action='grasp'" in capsys.readouterr().err
