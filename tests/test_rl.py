@@ -941,7 +941,7 @@ def test_off_policy_runs_resume_with_their_replay_buffer(tmp_path, algorithm):
 
 @pytest.mark.parametrize("algorithm", ["sac", "crossq"])
 def test_a_new_off_policy_actor_starts_at_action_0_like_ppo(algorithm):
-    """The squashed actors' mean layer is zeroed at creation: without it their first mean actions sit tenths
+    """The squashed actors' mean layer is zeroed at creation: without it their first mean actions sit up to 0.17
     away from action 0, the recipe's designed start. The zeroed layer still learns."""
     import torch
 

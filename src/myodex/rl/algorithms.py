@@ -43,9 +43,9 @@ def build_model(env, config: TrainConfig):
     """A new model for ``config.algorithm``. SB3 initialises the action-mean bias at 0 and action 0 is
     the pre-grasp shoulder target (held by the default ``arm_dynamics="compensated"``), so the initial
     mean action holds the arm at the pre-grasp (TCDM's ``warm_start_mean``). The squashed (off-policy) actors'
-    mean layer is initialised like any other layer, which puts their first mean actions tenths away from 0 (the
-    default recipe's duck-lift: det S 0.373 at iteration 0 against PPO's 0.463), so it is zeroed: tanh(0) = 0 is
-    action 0 there too. The muscles at action 0 are at excitation 0.076 under the paper's sigmoid
+    mean layer starts at PyTorch's default init (on the default recipe's duck-lift mean |action| 0.04, up to 0.17,
+    where PPO's orthogonal gain 0.01 gives a few hundredths), so it is zeroed: their first mean action is action 0
+    exactly, tanh(0) = 0. The muscles at action 0 are at excitation 0.076 under the paper's sigmoid
     map, which folds the hand within 0.2 s; ``muscle_action="hold"`` makes action 0 the activations
     that hold the pre-grasp."""
     cls = algorithm_class(config.algorithm)
