@@ -321,8 +321,8 @@ def plan_experiment(spec_name: str, scale: float | None = None, tasks: str | Non
                     recipe: str | None = None, options: PlanOptions | None = None) -> Plan:
     """Expand a spec at ``scale`` x the paper's budget (default: the spec's, 0.01 for the paper's
     experiments); ``tasks`` replaces its default task list; ``recipe`` trains and fine-tunes every learner
-    (default: the default recipe of the robot the env overrides select; ``paper-myosuite`` is the paper's exact setup); ``options`` (an existing
-    prior or teachers, env overrides, a stop rule) changes its runs."""
+    (default: the default recipe of the robot the env overrides select; ``paper-myosuite`` is the paper's exact
+    setup); ``options`` (an existing prior or teachers, env overrides, a stop rule) changes its runs."""
     if spec_name not in SPECS:
         import difflib
 

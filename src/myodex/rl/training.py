@@ -77,9 +77,9 @@ def restore_training_state(env: VecNormalize, stats: ObservationStats, header: d
 
 
 class _TrainingMonitor(BaseCallback):
-    """The exploration and learning-rate schedules and the lift curriculum (at the run's schedule position), the imitation term,
-    the replay-buffer refill, per-task metrics of the training episodes to TensorBoard, and the progress bar
-    (in iterations; an off-policy rollout is one batched step)."""
+    """The exploration and learning-rate schedules and the lift curriculum (at the run's schedule position), the
+    imitation term, the replay-buffer refill, per-task metrics of the training episodes to TensorBoard, and the
+    progress bar (in iterations; an off-policy rollout is one batched step)."""
 
     def __init__(self, bar, config: TrainConfig, refill_until: int | None = None):
         super().__init__()
