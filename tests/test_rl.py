@@ -214,10 +214,15 @@ def test_a_run_from_an_older_version_resumes_when_only_new_defaulted_fields_are_
     assert train(_tiny(iterations=2, eval_every=0), tmp_path, progress=False).iteration == 2
 
 
-def test_kill_9_loses_at_most_the_work_since_the_last_checkpoint(tmp_path):
+@pytest.mark.parametrize("learner", ["ppo", "sac"])
+def test_kill_9_loses_at_most_the_work_since_the_last_checkpoint(tmp_path, learner):
+    """PPO resumes from its checkpoint; SAC from its checkpoint and the replay buffer beside it (or, killed between
+    the two writes, by refilling the buffer): either way the rows are whole and unique and the run finishes."""
     command = [sys.executable, "-m", "myodex", "train", "--tasks", "mouse-lift", "--iterations", "40", "--num-envs", "4",
                "--run-dir", str(tmp_path), "--eval-every", "1", "--eval-episodes", "1", "--checkpoint-every", "1",
                "--ppo", "samples_per_iteration=32", "--ppo", "batch_size=32", "--ppo", "n_epochs=1", "--no-progress"]
+    if learner == "sac":
+        command += ["--recipe", "sac-shaped"] + [a for o in OFF_POLICY_TINY for a in ("--off-policy", o)]
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     run = RunDirectory(tmp_path)
     deadline = time.time() + 60
@@ -232,7 +237,10 @@ def test_kill_9_loses_at_most_the_work_since_the_last_checkpoint(tmp_path):
     keys = [(r["iteration"], r["task"], r["mode"]) for r in run.read_metrics()]
     assert len(keys) == len(set(keys))
     assert sorted({k[0] for k in keys}) == list(range(7))
-    assert TrainedPolicy.load(tmp_path).iteration == 6
+    policy = TrainedPolicy.load(tmp_path)
+    assert policy.iteration == 6 and policy.header["config"]["algorithm"] == learner
+    if learner == "sac":
+        assert [p.name for p in tmp_path.glob("replay_buffer_iter_*")] == ["replay_buffer_iter_6.pkl"]
 
 
 # ---------------------------------------------------------------------------- checkpoints
