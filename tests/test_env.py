@@ -587,6 +587,29 @@ def test_reference_state_initialisation_starts_on_the_reference():
         EnvConfig(reference_init=1.5)
 
 
+def test_repaired_reference_states_start_out_of_the_object():
+    """The demonstrated hand sits up to ~2 cm inside the duck on lifted frames; repaired, every start is out of
+    the object and the table, on the same steps, with the object still on its reference pose."""
+    from myodex import physics as scene
+    from myodex.env.muscle_hold import PENETRATION_TOLERANCE
+    from myodex.env.retarget import max_penetration
+
+    task = get_task("duck-lift")
+    model = scene.load_model(task.object, EnvConfig().physics)
+    batches = {posture: TrackingBatch([task] * 12, EnvConfig(reference_init=1.0, reference_posture=posture), seed=4)
+               for posture in ("clipped", "repaired")}
+    clipped, repaired = batches["clipped"], batches["repaired"]
+    np.testing.assert_array_equal(clipped.step_count, repaired.step_count)
+    depth = {p: np.array([max_penetration(model, q) for q in b.backend.qpos]) for p, b in batches.items()}
+    assert depth["clipped"].max() > 0.005
+    assert depth["repaired"].max() <= PENETRATION_TOLERANCE + 1e-4
+    target, _ = repaired.target_pose(repaired.step_count)
+    np.testing.assert_allclose(repaired.geometry()[0], target, atol=2e-3)  # at most raised out of the table
+    moved = np.abs(repaired.backend.qpos[:, :29] - clipped.backend.qpos[:, :29]).max(axis=1)
+    assert moved.max() < 0.3 and moved.max() > 0.01  # nearby postures, not the clipped ones
+    with pytest.raises(ValueError, match="reference_posture must be 'clipped' or 'repaired'"):
+        EnvConfig(reference_posture="fixed")
+
 def test_finer_shoulder_scale_and_observed_activations():
     task = get_task("mouse-lift")
     action = np.zeros((1, ACTION_SIZE))

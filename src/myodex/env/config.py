@@ -130,6 +130,9 @@ class EnvConfig:
     approach_lift: float = 0.05  # m the rest posture's shoulder is raised above the pre-grasp
     init_qpos_noise: float = 0.0  # uniform noise (rad or m) on the hand joints at reset, seeded
     reference_init: float = 0.0  # fraction of resets at a random reference step (RSI); evaluation uses 0
+    # The hand of those starts: "clipped" (the demonstrated posture clipped into the joint ranges, 1-2 cm inside the
+    # object on lifted frames) or "repaired" (then moved out of the object and the table, muscle_hold.repaired_reference_states)
+    reference_posture: Literal["clipped", "repaired"] = "clipped"
     # Fraction of resets (training only) at t = 0 with arm and hand part of the way from the pre-grasp to the
     # demonstrated posture of the last resting frame, out of the object (env/muscle_hold.grasp_starts): the
     # solved tasks start at their grasp, stamp and cup 2.3-2.9 rad from it (benchmarks/demonstrated_grasp.py).
@@ -223,6 +226,8 @@ class EnvConfig:
             raise ValueError("target_lookahead must be a non-empty tuple of non-negative step offsets")
         if not 0.0 <= self.reference_init <= 1.0:
             raise ValueError("reference_init is a fraction of resets and must be in [0, 1]")
+        if self.reference_posture not in ("clipped", "repaired"):
+            raise ValueError(f"reference_posture must be 'clipped' or 'repaired', got {self.reference_posture!r}")
         if self.grasp_levels < 1:
             raise ValueError(f"grasp_levels is the number of start levels toward the grasp (>= 1), got {self.grasp_levels}")
         if self.grasp_synthesis not in SYNTHESIS_VERSIONS:

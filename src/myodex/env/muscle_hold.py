@@ -198,6 +198,33 @@ def demonstrated_grasp(task_name: str, physics, pregrasp: str) -> np.ndarray:
     return repair_posture(model, qpos, slice(0, HAND_DOF), model.body(task.object).id, object_only=True)
 
 
+def repaired_reference_states(task_name: str, physics, hand: np.ndarray, object_qpos: np.ndarray) -> np.ndarray:
+    """(steps, 29 + 6) reference-state starts out of penetration: per reference step, the reachable demonstrated
+    hand ``hand`` (steps, 29) with the object at ``object_qpos`` (steps, 6), moved by ``repair_posture`` out of
+    the object and the table (the object raised out of the table where its reference pose is inside it). The
+    demonstrated postures are retargeted motion capture, 1-2 cm inside the object on lifted frames, so a start
+    at one kicks the object at the first step. Once per task, reference and code version (``disk_cache``)."""
+    import hashlib
+
+    from myodex import physics as scene
+    from myodex.disk_cache import cached_array
+    from myodex.tasks import get_task
+
+    def compute() -> tuple[np.ndarray, dict]:
+        task = get_task(task_name)
+        model = scene.load_model(task.object, physics)
+        body = model.body(task.object).id
+        states = np.concatenate([hand, object_qpos], axis=1)
+        for step in range(1, min(task.horizon + 1, len(states))):  # a reference start is at step 1..horizon - 1
+            qpos = np.zeros(model.nq)
+            qpos[:HAND_DOF + 6] = states[step]
+            states[step] = repair_posture(model, qpos, slice(0, HAND_DOF), body)[:HAND_DOF + 6]
+        return states, {}
+
+    digest = hashlib.sha256(np.ascontiguousarray(hand).tobytes() + np.ascontiguousarray(object_qpos).tobytes()).hexdigest()
+    return cached_array("reference-states", (task_name, physics, digest[:32]), compute)[0]
+
+
 PENETRATION_TOLERANCE = 0.001  # m of hand-object penetration a repaired pre-grasp may keep
 REPAIR_DAMPING = 1e-4  # m^2, damped least squares
 MAX_REPAIR_STEP = 0.05  # rad

@@ -22,7 +22,7 @@ from myodex.env.config import EnvConfig
 from myodex.env.grasp_synthesis import synthesised_grasp
 from myodex.env.kinematics import BodyKinematics, minimum_jerk, object_following_arm
 from myodex.env.muscle_hold import (RESTING_TOLERANCE, grasp_start_levels, grasp_starts, last_resting_frame,
-                                    task_hold_activations)
+                                    repaired_reference_states, task_hold_activations)
 from myodex.env.observation import NUM_ARM, ObservationLayout, build_observation
 from myodex.env.plans import Plan, load_plans
 from myodex.env.reward import reward_terms
@@ -243,6 +243,14 @@ class TrackingBatch:
         self._demonstrated_hand = np.array(hand)
         self._reachable_hand = (np.clip(self._demonstrated_hand, *self._hand_range.T) if self.robot.muscles
                                 else self._demonstrated_hand)
+        # (tasks, steps, robot dofs + 6) the reference-state starts: reachable hand and object on its reference pose
+        self._reference_states = np.concatenate(
+            [self._reachable_hand, self._target_pos, rotations.to_intrinsic_xyz(self._target_quat)], axis=2)
+        if self.config.reference_init > 0 and self.config.reference_posture == "repaired":
+            self._reference_states = np.array([
+                repaired_reference_states(task.name, self.config.physics, states[:, :self.robot.robot_dofs],
+                                          states[:, self.robot.robot_dofs:])
+                for task, states in zip(self.unique_tasks, self._reference_states)])
         self.horizon = horizons[self.task_index]
         self._init_qpos = np.array(init_qpos)[self.task_index]
         self._lift_threshold = np.array(lift)[self.task_index]
@@ -343,9 +351,7 @@ class TrackingBatch:
                     start[k] = self._rngs[i].integers(1, self.horizon[i])
             chosen = np.flatnonzero(start)
             tasks, steps = self.task_index[env_ids[chosen]], start[chosen]
-            qpos[chosen, :self.robot.robot_dofs] = self._reachable_hand[tasks, steps]
-            qpos[chosen, self._object_qpos] = np.concatenate(
-                [self._target_pos[tasks, steps], rotations.to_intrinsic_xyz(self._target_quat[tasks, steps])], axis=1)
+            qpos[chosen, :self._object_qpos.stop] = self._reference_states[tasks, steps]
         near_grasp = np.zeros(len(env_ids), dtype=bool)
         grasp_level = np.zeros(len(env_ids), dtype=int)  # index into grasp_start_levels where near_grasp
         if self.config.grasp_init > 0:  # drawn among the resets RSI left at t = 0, so the overall fraction holds
