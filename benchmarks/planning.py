@@ -23,30 +23,20 @@ import numpy as np
 from myodex.bench import write_record
 from myodex.env import TrackingBatch
 from myodex.env.plans import Plan
-from myodex.env.rollout import rollout
 from myodex.overrides import apply_overrides
-from myodex.rl.planning import PlanConfig, plan_task
+from myodex.rl.planning import PlanConfig, plan_task, score_sequences
 from myodex.rl.recipes import DEFAULT_RECIPE, get_recipe
 from myodex.tasks import resolve_tasks
 
 PANEL = "duck-lift,stamp-stamp1,mug-drink3,cup-drink1"
-LIFTED = 0.02  # m above the start: the lift metrics' threshold
 
 
-def played_metrics(plan: Plan, batch: TrackingBatch) -> dict:
-    """The episode metrics of ``plan`` played once from t = 0 on ``batch`` (one env, the evaluation settings)."""
-    batch.reset(np.arange(1))
-    actions = iter(plan.actions.astype(float))
-    steps = rollout(batch, lambda _: batch.step(next(actions)[None]))
-    return next(batch.episode_metrics(0) for done in steps if done.ended.size)  # read before the env is reset
-
-
-def verdict(metrics: dict, horizon: int) -> str:
+def verdict(metrics: dict, horizon: int, lift_height: float) -> str:
     if metrics["success"] >= 0.8 and not metrics["lifted_success"] < 0.5:
         return "solved"
     if metrics["episode_length"] < horizon:
         return "ended early"
-    if metrics["max_lift"] < LIFTED:
+    if metrics["max_lift"] < lift_height:
         return "held or slid on the table"
     return "lifted off its reference"
 
@@ -70,11 +60,12 @@ def main() -> None:
           f"{'rollouts':>8s} {'minutes':>7s}  verdict")
     for task in tasks:
         plan = plan_task(task, env, config)
-        metrics = played_metrics(plan, TrackingBatch([task], env.for_evaluation(), seed=config.seed))
+        played = TrackingBatch([task], env.for_evaluation(), seed=config.seed)  # once from t = 0, as evaluated
+        metrics = score_sequences(played, plan.actions[None].astype(float), config)[1][0]
         row = {"task": task.name, "success": metrics["success"], "lifted_success": metrics["lifted_success"],
                "max_lift_m": metrics["max_lift"], "steps_off_table": metrics["steps_off_table"],
                "episode_length": metrics["episode_length"], "horizon": task.horizon, "rollouts": plan.rollouts,
-               "samples": plan.samples, "minutes": plan.seconds / 60, "verdict": verdict(metrics, task.horizon),
+               "samples": plan.samples, "minutes": plan.seconds / 60, "verdict": verdict(metrics, task.horizon, env.reward.lift_height),
                "planned_success": plan.success}
         rows.append(row)
         lifted = "-" if np.isnan(row["lifted_success"]) else f"{row['lifted_success']:.3f}"

@@ -36,7 +36,7 @@ def measure(task, recipe: str, posture: str, starts: int, seed: int) -> list[dic
     while (late := np.flatnonzero(batch.step_count > task.horizon - 10)).size:  # 10 steps must fit in the episode
         batch.reset(late)
     steps = batch.step_count.copy()
-    lifted = batch._target_pos[0, steps, 2] >= batch._lift_threshold[0]
+    lifted = batch.target_pose(steps)[0][:, 2] >= batch._lift_threshold
     depth = [max_penetration(model, q) for q in batch.backend.qpos]
     start = batch.geometry()[0].copy()
     moved = []

@@ -198,11 +198,11 @@ def demonstrated_grasp(task_name: str, physics, pregrasp: str) -> np.ndarray:
     return repair_posture(model, qpos, slice(0, HAND_DOF), model.body(task.object).id, object_only=True)
 
 
-def repaired_reference_states(task_name: str, physics, hand: np.ndarray, object_qpos: np.ndarray) -> np.ndarray:
-    """(steps, 29 + 6) reference-state starts out of penetration: per reference step, the reachable demonstrated
-    hand ``hand`` (steps, 29) with the object at ``object_qpos`` (steps, 6), moved by ``repair_posture`` out of
-    the object and the table (the object raised out of the table where its reference pose is inside it). The
-    demonstrated postures are retargeted motion capture, 1-2 cm inside the object on lifted frames, so a start
+def repaired_reference_states(task_name: str, physics, states: np.ndarray) -> np.ndarray:
+    """(steps, 29 + 6) reference-state starts out of penetration: ``states`` (steps, 29 + 6: the reachable
+    demonstrated hand, then the object's reference pose) with each start step's hand moved by ``repair_posture``
+    out of the object and the table (the object raised out of the table where its reference pose is inside it).
+    The demonstrated postures are retargeted motion capture, 1-2 cm inside the object on lifted frames, so a start
     at one kicks the object at the first step. Once per task, reference and code version (``disk_cache``)."""
     import hashlib
 
@@ -214,14 +214,14 @@ def repaired_reference_states(task_name: str, physics, hand: np.ndarray, object_
         task = get_task(task_name)
         model = scene.load_model(task.object, physics)
         body = model.body(task.object).id
-        states = np.concatenate([hand, object_qpos], axis=1)
-        for step in range(1, min(task.horizon + 1, len(states))):  # a reference start is at step 1..horizon - 1
+        repaired = states.copy()
+        for step in range(1, task.horizon):  # the steps a reference-state start is drawn from
             qpos = np.zeros(model.nq)
             qpos[:HAND_DOF + 6] = states[step]
-            states[step] = repair_posture(model, qpos, slice(0, HAND_DOF), body)[:HAND_DOF + 6]
-        return states, {}
+            repaired[step] = repair_posture(model, qpos, slice(0, HAND_DOF), body)[:HAND_DOF + 6]
+        return repaired, {}
 
-    digest = hashlib.sha256(np.ascontiguousarray(hand).tobytes() + np.ascontiguousarray(object_qpos).tobytes()).hexdigest()
+    digest = hashlib.sha256(np.ascontiguousarray(states).tobytes()).hexdigest()
     return cached_array("reference-states", (task_name, physics, digest[:32]), compute)[0]
 
 

@@ -243,14 +243,13 @@ class TrackingBatch:
         self._demonstrated_hand = np.array(hand)
         self._reachable_hand = (np.clip(self._demonstrated_hand, *self._hand_range.T) if self.robot.muscles
                                 else self._demonstrated_hand)
-        # (tasks, steps, robot dofs + 6) the reference-state starts: reachable hand and object on its reference pose
-        self._reference_states = np.concatenate(
-            [self._reachable_hand, self._target_pos, rotations.to_intrinsic_xyz(self._target_quat)], axis=2)
-        if self.config.reference_init > 0 and self.config.reference_posture == "repaired":
-            self._reference_states = np.array([
-                repaired_reference_states(task.name, self.config.physics, states[:, :self.robot.robot_dofs],
-                                          states[:, self.robot.robot_dofs:])
-                for task, states in zip(self.unique_tasks, self._reference_states)])
+        if self.config.reference_init > 0:  # (tasks, steps, 29 + 6) its starts: reachable hand, object on its reference
+            self._reference_states = np.concatenate(
+                [self._reachable_hand, self._target_pos, rotations.to_intrinsic_xyz(self._target_quat)], axis=2)
+            if self.config.reference_posture == "repaired":
+                self._reference_states = np.array([
+                    repaired_reference_states(task.name, self.config.physics, states)
+                    for task, states in zip(self.unique_tasks, self._reference_states)])
         self.horizon = horizons[self.task_index]
         self._init_qpos = np.array(init_qpos)[self.task_index]
         self._lift_threshold = np.array(lift)[self.task_index]
